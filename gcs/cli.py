@@ -1,0 +1,135 @@
+"""The ``gcs`` command line: argument parsing and exit codes only.
+
+Exit status: 0 success; 2 bad input (one message, no traceback); 130 interrupted; 1 a bug.
+"""
+
+from __future__ import annotations
+
+import os
+
+# The control loop multiplies tiny matrices: BLAS worker threads only steal the second core from
+# rerun's writer and from the loop itself. Set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from gcs import __version__
+from gcs.config import ConfigError
+
+EXIT_OK, EXIT_BUG, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own exit 2, with our one-line shape
+        self.print_usage(sys.stderr)
+        print(f"gcs: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="gcs", description="Fly a UAV fleet over a moving flood with a USV as its charging base.")
+    parser.add_argument("--version", action="version", version=f"gcs {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="fly a fleet file (on the kinematic mock with --mock)")
+    run.add_argument("--fleet", required=True, type=Path, help="the fleet file (YAML)")
+    run.add_argument("--mock", action="store_true", help="use the built-in kinematic mock instead of MAVLink endpoints")
+    run.add_argument("--duration", type=_positive_float, help="seconds to run (default: run.duration)")
+    run.add_argument("--rrd", type=Path, help="rerun recording to write (default: runs/<time>-<mode>-<controller>.rrd)")
+    run.add_argument("--summary", type=Path, help="write the run summary JSON here")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a fleet-file value by dotted path; VALUE is YAML (repeatable)",
+    )
+    run.add_argument("--seed", type=int, help="seed of the random draws (overrides run.seed)")
+    run.add_argument("--quiet", action="store_true", help="print only the summary at the end")
+
+    inspect = sub.add_parser("inspect", help="metrics of a finished run, from its recording alone")
+    inspect.add_argument("rrd", type=Path, help="the run's .rrd recording")
+    inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
+    bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
+    scenario = bench_sub.add_parser("run", help="wall time of a whole mock run, recording included")
+    scenario.add_argument("--fleet", type=Path, default=Path("fleet.yaml"))
+    scenario.add_argument("--repeat", type=int, default=3, help="runs to time (the median is reported)")
+    scenario.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    scenario.add_argument("--json", type=Path, help="write the results here as JSON")
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from gcs.config import load_fleet
+    from gcs.runner import RunOptions, format_summary, run_fleet
+
+    overrides = list(args.overrides)
+    if args.seed is not None:
+        overrides.append(f"run.seed={args.seed}")
+    config = load_fleet(args.fleet, overrides)
+    options = RunOptions(
+        mock=args.mock,
+        duration=args.duration,
+        rrd=args.rrd,
+        summary=args.summary,
+        quiet=args.quiet,
+        source=str(args.fleet),
+    )
+    summary, status = run_fleet(config, options)
+    print(format_summary(summary), flush=True)
+    return status
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from gcs.inspection import inspect_recording
+    from gcs.recording import RecordingError
+    from gcs.runner import format_summary
+
+    try:
+        summary = inspect_recording(args.rrd)
+    except RecordingError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from gcs.bench import bench_run
+
+    if args.bench == "run":
+        return bench_run(args.fleet, args.repeat, args.overrides, args.json)
+    raise AssertionError(args.bench)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    handlers = {"run": _cmd_run, "inspect": _cmd_inspect, "bench": _cmd_bench}
+    try:
+        return handlers[args.command](args)
+    except ConfigError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

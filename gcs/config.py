@@ -1,0 +1,330 @@
+"""The fleet file: its schema, loading, ``--set`` overrides, and ``ConfigError``.
+
+Every mistake a user can make in a fleet file or an override becomes one ``ConfigError`` that
+names the file, the dotted key and the problem; the CLI turns it into exit status 2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeFloat,
+    PositiveFloat,
+    PositiveInt,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from gcs.control import CONTROLLER_KINDS
+
+
+class ConfigError(Exception):
+    """A user's mistake in a fleet file or an override: file, key and problem."""
+
+    def __init__(self, source: str, key: str | None, problem: str) -> None:
+        self.source, self.key, self.problem = source, key, problem
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {problem}")
+
+
+Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RegionConfig(Strict):
+    polygon: list[Point] = Field(description="vertices [x, y] in metres, ENU, of D(0)")
+    vertex_speed: Point = Field(default=[0.0, 1.5], description="[min, max] m/s of each vertex's x and y speed")
+    redraw_s: PositiveFloat = Field(default=5.0, description="how long each drawn vertex velocity lasts, s")
+
+    @field_validator("polygon")
+    @classmethod
+    def _at_least_three(cls, v: list[list[float]]) -> list[list[float]]:
+        if len(v) < 3:
+            raise ValueError(f"a polygon needs at least 3 vertices, got {len(v)}")
+        return v
+
+    @field_validator("vertex_speed")
+    @classmethod
+    def _ordered(cls, v: list[float]) -> list[float]:
+        if v[0] > v[1]:
+            raise ValueError(f"[min, max] must have min <= max, got {v}")
+        return v
+
+
+class DensityConfig(Strict):
+    sigma: Annotated[list[PositiveFloat], Field(min_length=2, max_length=2)] = Field(
+        default=[30.0, 30.0], description="[sigma_x, sigma_y] m of the Gaussian centred on the USV"
+    )
+
+
+class UsvConfig(Strict):
+    start: Point = Field(default=[0.0, 0.0], description="mock USV start [x, y] m")
+    velocity: Point = Field(default=[0.0, 0.0], description="mock USV constant velocity [vx, vy] m/s")
+
+
+class BasisConfig(Strict):
+    n: PositiveInt = Field(default=5, description="number of Fourier functions (1, cos wt, sin wt, ...)")
+    period: PositiveFloat = Field(default=2.0, description="period of the base frequency, s")
+
+
+class ControllerConfig(Strict):
+    kind: str = Field(default="fatii", description="fatii (eq. 11) or proportional (u = -k e)")
+    k: PositiveFloat = Field(default=40.0, description="the gain k, 1/s")
+    mass_gain: bool = Field(default=True, description="use k_i = k + m_i / 4 (Theorem 1) rather than k")
+    basis: BasisConfig = BasisConfig()
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, v: str) -> str:
+        if v not in CONTROLLER_KINDS:
+            raise ValueError(f"unknown controller kind {v!r}; known: {', '.join(CONTROLLER_KINDS)}")
+        return v
+
+
+class DisturbanceConfig(Strict):
+    amplitude: NonNegativeFloat = Field(default=0.0, description="A of xi = A [cos wt, sin wt], m/s")
+    omega: float = Field(default=math.pi, description="w of xi, rad/s")
+
+
+class ScheduledEvent(Strict):
+    at: NonNegativeFloat = Field(description="time of the event, s")
+    leave: PositiveInt | list[str] | None = Field(default=None, description="how many (or which) UAVs leave")
+    return_: PositiveInt | None = Field(default=None, alias="return", description="how many UAVs are launched again")
+
+    @model_validator(mode="after")
+    def _one_action(self) -> ScheduledEvent:
+        if (self.leave is None) == (self.return_ is None):
+            raise ValueError("each scheduled event needs exactly one of 'leave' or 'return'")
+        return self
+
+
+class BatteryConfig(Strict):
+    policy: Literal["schedule"] = Field(default="schedule", description="schedule: the scripted events below")
+    schedule: list[ScheduledEvent] = Field(default_factory=list)
+
+
+class TransitConfig(Strict):
+    speed: PositiveFloat = Field(default=10.0, description="speed of a UAV flying to the USV, m/s")
+    land_radius: PositiveFloat = Field(default=1.0, description="horizontal distance to the USV to start landing, m")
+
+
+class RunConfig(Strict):
+    duration: PositiveFloat = Field(default=100.0, description="simulated or flown seconds")
+    rate_hz: PositiveFloat = Field(default=50.0, description="control rate, Hz")
+    seed: int = Field(default=0, description="seed of every random draw (region motion)")
+    settle_s: NonNegativeFloat = Field(default=5.0, description="seconds left out of 'settled' after each change")
+
+
+class MockConfig(Strict):
+    substeps: PositiveInt = Field(default=10, description="plant integration steps per control tick")
+    climb_rate: PositiveFloat = Field(default=5.0, description="take-off climb rate, m/s")
+    descent_rate: PositiveFloat = Field(default=5.0, description="landing descent rate, m/s")
+
+
+class UavDefaults(Strict):
+    altitude: PositiveFloat | None = Field(default=None, description="flight altitude, m; default 10 + 3 * index")
+    max_speed: PositiveFloat = Field(default=15.0, description="command speed cap, m/s")
+    autopilot: Literal["ardupilot", "px4"] = "ardupilot"
+
+
+class UavConfig(Strict):
+    id: str = Field(min_length=1)
+    start: Point | None = Field(default=None, description="mock start [x, y] m")
+    endpoint: str | None = Field(default=None, description="MAVLink connection string")
+    autopilot: Literal["ardupilot", "px4"] | None = None
+    altitude: PositiveFloat | None = None
+    max_speed: PositiveFloat | None = None
+
+
+class FleetConfig(Strict):
+    region: RegionConfig
+    density: DensityConfig = DensityConfig()
+    usv: UsvConfig = UsvConfig()
+    controller: ControllerConfig = ControllerConfig()
+    disturbance: DisturbanceConfig = DisturbanceConfig()
+    battery: BatteryConfig = BatteryConfig()
+    transit: TransitConfig = TransitConfig()
+    run: RunConfig = RunConfig()
+    mock: MockConfig = MockConfig()
+    uav_defaults: UavDefaults = UavDefaults()
+    uavs: list[UavConfig] = Field(min_length=1)
+
+    @field_validator("uavs")
+    @classmethod
+    def _unique_ids(cls, v: list[UavConfig]) -> list[UavConfig]:
+        seen: set[str] = set()
+        for uav in v:
+            if uav.id in seen:
+                raise ValueError(f"duplicate UAV id {uav.id!r}")
+            seen.add(uav.id)
+        return v
+
+    @model_validator(mode="after")
+    def _schedule_fits_fleet(self) -> FleetConfig:
+        ids = {u.id for u in self.uavs}
+        away = 0
+        for event in sorted(self.battery.schedule, key=lambda ev: ev.at):
+            if isinstance(event.leave, list):
+                unknown = [u for u in event.leave if u not in ids]
+                if unknown:
+                    raise ValueError(f"battery.schedule: event at t={event.at}: unknown UAV {unknown[0]!r}")
+                away += len(event.leave)
+            elif event.leave is not None:
+                away += event.leave
+            else:
+                away -= event.return_ or 0
+            if away > len(self.uavs):
+                raise ValueError(
+                    f"battery.schedule: event at t={event.at} removes more UAVs ({away})"
+                    f" than the fleet has ({len(self.uavs)})"
+                )
+            if away < 0:
+                raise ValueError(f"battery.schedule: event at t={event.at} returns more UAVs than have left")
+        return self
+
+    def uav_altitude(self, index: int) -> float:
+        uav = self.uavs[index]
+        if uav.altitude is not None:
+            return uav.altitude
+        if self.uav_defaults.altitude is not None:
+            return self.uav_defaults.altitude
+        return 10.0 + 3.0 * index  # distinct altitudes, a few metres apart
+
+    def uav_max_speed(self, index: int) -> float:
+        uav = self.uavs[index]
+        return uav.max_speed if uav.max_speed is not None else self.uav_defaults.max_speed
+
+    def uav_autopilot(self, index: int) -> str:
+        uav = self.uavs[index]
+        return uav.autopilot or self.uav_defaults.autopilot
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading and overrides
+
+
+def _read_yaml(path: Path) -> Any:
+    source = str(path)
+    if not path.exists():
+        raise ConfigError(source, None, "no such file")
+    if path.is_dir():
+        raise ConfigError(source, None, "is a directory, not a fleet file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(source, None, f"cannot be read: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(source, None, f"YAML syntax error at {where}{problem}") from None
+    if data is None:
+        raise ConfigError(source, None, "the file is empty")
+    if not isinstance(data, dict):
+        raise ConfigError(source, None, f"a fleet file is a mapping of keys, got a {type(data).__name__}")
+    return data
+
+
+def _parse_override(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError("--set", text, "expected KEY=VALUE, e.g. --set controller.k=10")
+    try:
+        return key, yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ConfigError("--set", key, f"the value is not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any, source: str) -> None:
+    """Set ``data[a][b]... = value`` for the dotted key a.b..., creating mappings on the way."""
+    parts = key.split(".")
+    node: Any = data
+    for depth, part in enumerate(parts[:-1]):
+        here = ".".join(parts[: depth + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ConfigError(source, key, f"{here}: no list item {part}")
+            node = node[int(part)]
+        else:
+            if node.get(part) is None:
+                node[part] = {}
+            node = node[part]
+        if not isinstance(node, dict | list):
+            raise ConfigError(source, key, f"{here} is a value, not a section")
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise ConfigError(source, key, f"no list item {last}")
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+def _dotted(loc: Sequence[Any]) -> str:
+    return ".".join(str(p) for p in loc if not (isinstance(p, str) and p.startswith("function-")))
+
+
+def _explain(error: dict[str, Any]) -> tuple[str, str]:
+    loc = [p for p in error.get("loc", ()) if p not in ("int", "list[str]", "constrained-int", "list[constrained-str]")]
+    key = _dotted(loc)
+    kind = error.get("type", "")
+    given = error.get("input")
+    msg = str(error.get("msg", "invalid value"))
+    msg = msg.removeprefix("Value error, ")
+    if not key and ": " in msg and " " not in msg.split(": ", 1)[0]:
+        key, msg = msg.split(": ", 1)  # a whole-file check names its own key first
+    if kind == "extra_forbidden":
+        return key, f"unknown key {str(loc[-1])!r}"
+    if kind == "missing":
+        return key, "required key is missing"
+    if given is not None and kind not in ("value_error",) and not isinstance(given, dict | list):
+        msg = f"{msg} (got {given!r})"
+    return key, msg
+
+
+def validate(data: dict[str, Any], source: str, overrides: Sequence[str] = ()) -> FleetConfig:
+    try:
+        return FleetConfig.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        # A misspelt key usually explains the missing one: report unknown keys first. Unions
+        # report one error per alternative; the first alternative's message is the clearest.
+        errors.sort(key=lambda err: err.get("type") != "extra_forbidden")
+        key, problem = _explain(errors[0])
+        for override in overrides:  # name the --set that put the bad value there
+            if key == override or key.startswith(override + ".") or override.startswith(key + "."):
+                source = f"{source} (--set {override})"
+                break
+        raise ConfigError(source, key or None, problem) from None
+
+
+def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
+    """Read, override and validate a fleet file; every problem is a ``ConfigError``."""
+    path = Path(path)
+    data = _read_yaml(path)
+    keys = []
+    for text in overrides:
+        key, value = _parse_override(text)
+        apply_override(data, key, value, f"{path} (--set {key})")
+        keys.append(key)
+    return validate(data, str(path), keys)
+
+
+def dump_fleet(config: FleetConfig) -> str:
+    """The effective configuration as YAML (what a run actually used)."""
+    return yaml.safe_dump(config.model_dump(mode="json", by_alias=True), sort_keys=False)

@@ -1,0 +1,55 @@
+"""Controllers: each maps tracking errors to velocity commands, one row per UAV."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.control.basis import FourierBasis
+from gcs.control.fatii import FatiiController
+from gcs.control.proportional import ProportionalController
+
+
+class Controller(Protocol):
+    kind: str
+
+    def step(
+        self,
+        t: float,
+        dt: float,
+        ids: Sequence[str],
+        e: NDArray[np.float64],
+        c_dot: NDArray[np.float64],
+        mass: NDArray[np.float64],
+        max_speed: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Velocity commands (m, 2) at time t for UAVs ``ids`` with errors e = p - c."""
+        ...
+
+    def release(self, uav: str) -> None:
+        """The UAV leaves closed-loop control (it lands); state that belongs to it is kept."""
+        ...
+
+
+CONTROLLER_KINDS = ("fatii", "proportional")
+
+
+def make_controller(kind: str, k: float, basis_n: int, basis_period: float, mass_gain: bool = True) -> Controller:
+    if kind == "fatii":
+        return FatiiController(k, FourierBasis(basis_n, basis_period), mass_gain=mass_gain)
+    if kind == "proportional":
+        return ProportionalController(k)
+    raise ValueError(f"unknown controller kind {kind!r}; known: {', '.join(CONTROLLER_KINDS)}")
+
+
+__all__ = [
+    "CONTROLLER_KINDS",
+    "Controller",
+    "FatiiController",
+    "FourierBasis",
+    "ProportionalController",
+    "make_controller",
+]

@@ -1,0 +1,44 @@
+"""The Fourier basis psi_j(t) in which FATII approximates the disturbance, eq. (7)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class FourierBasis:
+    """psi(t) = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...], n functions, w = 2 pi / period.
+
+    The paper's case uses n = 5 and a base period of 2 s (w = pi), which holds the
+    disturbance of eq. (16) exactly.
+    """
+
+    n: int
+    period: float
+
+    def __post_init__(self) -> None:
+        if self.n < 1:
+            raise ValueError("a basis needs at least one function")
+        if self.period <= 0:
+            raise ValueError("the basis period must be positive")
+        # Function j >= 1 is the cos (odd j) or sin (even j) of harmonic (j + 1) // 2.
+        j = np.arange(self.n)
+        object.__setattr__(self, "_w", (j + 1) // 2 * self.omega)
+        object.__setattr__(self, "_is_cos", (j % 2 == 1) | (j == 0))
+
+    @property
+    def omega(self) -> float:
+        return 2.0 * np.pi / self.period
+
+    def psi(self, t: float) -> NDArray[np.float64]:
+        """psi_j(t), j = 1..n, as an (n,) array (psi_1 = cos(0) = 1)."""
+        phase = self._w * t
+        return np.where(self._is_cos, np.cos(phase), np.sin(phase))
+
+    def psi_dot(self, t: float) -> NDArray[np.float64]:
+        """d psi_j / dt at t, as an (n,) array."""
+        phase = self._w * t
+        return self._w * np.where(self._is_cos, -np.sin(phase), np.cos(phase))

@@ -1,0 +1,202 @@
+"""The coverage step: Voronoi cells clipped to the region, eq. (2), and each cell's mass m_i and
+centroid c_i of the density (defined under eq. (4)), from exact boundary integrals.
+
+The cells' boundaries come from ``gcs.coverage.voronoi`` as oriented segments and the integrals
+from ``gcs.coverage.integrals``; shapely polygons of the cells are only built when asked for.
+
+Defined results for awkward inputs (never an exception):
+
+- n = 0: empty arrays.
+- n = 1: the one cell is the whole region.
+- Coincident points: the first of a group gets the cell; the others get an empty cell, mass 0
+  and, as their centroid, their own position (the fleet never puts two covering UAVs on one
+  spot; this only keeps the maths defined).
+- A point whose clipped cell is empty (it is outside the region, beyond its neighbours): mass 0
+  and, as its centroid, the nearest point of the region, so that it is drawn back in.
+- Non-convex regions: a centroid that falls outside its own cell is replaced by the nearest
+  point of the cell (``projected`` marks them), so that every target stays inside the region.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from shapely.geometry.base import BaseGeometry
+
+from gcs.coverage.density import Gaussian
+from gcs.coverage.integrals import standard_moments
+from gcs.coverage.voronoi import Tessellation, nearest_site, tessellate
+
+_EMPTY = shapely.Polygon()
+
+
+class CVTResult:
+    """One evaluation of the tessellation for n points (same order as the input points)."""
+
+    def __init__(
+        self,
+        points: NDArray[np.float64],
+        region: BaseGeometry,
+        tessellation: Tessellation | None,
+        mass: NDArray[np.float64],
+        centroid: NDArray[np.float64],
+        projected: NDArray[np.bool_],
+        second_moment: NDArray[np.float64],
+        raw_centroid: NDArray[np.float64],
+    ) -> None:
+        self.points = points
+        self.region = region
+        self.tessellation = tessellation
+        """The cells' oriented boundary segments and the Voronoi edges inside the region."""
+        self.mass = mass
+        """(n,) m_i: the density's integral over each cell."""
+        self.centroid = centroid
+        """(n, 2) c_i: the density's centroid in each cell, moved into the cell if it fell outside."""
+        self.projected = projected
+        """(n,) True where the raw centroid lay outside its cell and was moved to the cell's edge."""
+        self.second_moment = second_moment
+        """(n, 2) int over the cell of (x - c_x)^2 phi and (y - c_y)^2 phi, about the raw centroid."""
+        self.raw_centroid = raw_centroid
+        """(n, 2) the centroid before any projection into the cell."""
+        self._cells: NDArray[np.object_] | None = None
+
+    @property
+    def cells(self) -> NDArray[np.object_]:
+        """(n,) shapely geometries: each Voronoi cell clipped to the region (possibly empty).
+
+        Built on first use (with GEOS): the integrals do not need polygons.
+        """
+        if self._cells is None:
+            self._cells = polygon_cells(self.points, self.region)
+        return self._cells
+
+    def locational_cost(self) -> float:
+        """H(p) = sum_i int_{V_i} |x - p_i|^2 phi dx, the locational cost under eq. (3).
+
+        By the parallel-axis rule: int |x - p|^2 phi = int |x - c|^2 phi + m |c - p|^2.
+        """
+        offset = self.raw_centroid - self.points
+        return float(np.sum(self.second_moment) + np.sum(self.mass * np.sum(offset * offset, axis=1)))
+
+
+def as_points(points: ArrayLike) -> NDArray[np.float64]:
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.size == 0:
+        return arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"points must have shape (n, 2), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("points must be finite")
+    return arr
+
+
+def _duplicate_groups(pts: NDArray[np.float64]) -> NDArray[np.intp] | None:
+    """For each point, the index of the first point at the same place; None if all are distinct."""
+    sorted_pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+    same = (sorted_pts[1:, 0] == sorted_pts[:-1, 0]) & (sorted_pts[1:, 1] == sorted_pts[:-1, 1])
+    if not same.any():
+        return None
+    _, group = np.unique(pts, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    first_of_group = np.full(group.max() + 1, pts.shape[0])
+    np.minimum.at(first_of_group, group, np.arange(pts.shape[0]))
+    return first_of_group[group]
+
+
+def polygon_cells(points: NDArray[np.float64], region: BaseGeometry) -> NDArray[np.object_]:
+    """Voronoi cells of the points, eq. (2), clipped to the region, as shapely polygons.
+
+    In input order; coincident points after the first of their group get an empty cell.
+    """
+    n = points.shape[0]
+    first = _duplicate_groups(points) if n else None
+    if first is not None:
+        distinct = np.flatnonzero(first == np.arange(n))
+        out = np.full(n, _EMPTY, dtype=object)
+        out[distinct] = polygon_cells(points[distinct], region)
+        return out
+    if n <= 1:
+        return np.array([region] * n, dtype=object)
+    xmin, ymin, xmax, ymax = region.bounds
+    xmin, ymin = min(xmin, points[:, 0].min()), min(ymin, points[:, 1].min())
+    xmax, ymax = max(xmax, points[:, 0].max()), max(ymax, points[:, 1].max())
+    pad = max(xmax - xmin, ymax - ymin, 1.0)
+    frame = shapely.box(xmin - pad, ymin - pad, xmax + pad, ymax + pad)
+    diagram = shapely.voronoi_polygons(shapely.multipoints(points), extend_to=frame, ordered=True)
+    cells = shapely.get_parts(diagram)
+    if cells.size != n:  # GEOS merged nearly coincident points: match cells to points by position
+        owner = shapely.STRtree(cells).query_nearest(shapely.points(points), all_matches=False)[1]
+        cells = cells[owner]
+    return shapely.intersection(cells, region)
+
+
+def _scatter(values: NDArray[Any], rows: NDArray[np.intp], n: int, fill: Any) -> NDArray[Any]:
+    """An n-row array holding ``values`` at ``rows`` and ``fill`` (a scalar or an n-row array) elsewhere."""
+    out = (
+        np.array(fill, dtype=values.dtype)
+        if np.ndim(fill)
+        else np.full((n, *values.shape[1:]), fill, dtype=values.dtype)
+    )
+    out[rows] = values
+    return out
+
+
+def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult:
+    """Voronoi cells of ``points`` clipped to ``region``, their masses and centroids of ``density``.
+
+    points: (n, 2) metres; region: shapely Polygon or MultiPolygon (non-convex, holes allowed);
+    density: the normalised Gaussian of eq. (17). See the module docstring for the defined
+    results on degenerate inputs.
+    """
+    pts = as_points(points)
+    n = pts.shape[0]
+    if n == 0:
+        empty = np.zeros((0, 2))
+        return CVTResult(pts, region, None, np.zeros(0), empty, np.zeros(0, bool), empty, empty)
+
+    first = _duplicate_groups(pts)
+    distinct = None if first is None else np.flatnonzero(first == np.arange(n))
+    sites = pts if distinct is None else pts[distinct]
+    d = sites.shape[0]
+    tess = tessellate(sites, region)
+    moments = standard_moments(density.standardize(tess.edge_a), density.standardize(tess.edge_b), tess.edge_owner, d)
+
+    sigma, mean = density.sigma_array, density.mean_array
+    m = moments.mass
+    has_mass = m > 0
+    if not has_mass.all():  # empty cells: no centroid of their own (module docstring)
+        m = np.where(has_mass, m, 0.0)
+    safe_m = np.where(has_mass, m, 1.0)[:, None]
+    mean_u = moments.first / safe_m
+    var_u = np.maximum(moments.second[:, ::2] / safe_m - mean_u * mean_u, 0.0)
+    raw = np.where(has_mass[:, None], mean + sigma * mean_u, sites)
+    second = (m[:, None] * sigma * sigma) * var_u
+
+    centroid = raw.copy()
+    empty_cell = ~has_mass
+    if empty_cell.any():
+        # A point outside the region with no share of it: draw it to the nearest point of the region.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), region)
+        centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
+    # A centroid lies in its own cell when it is in the region and its own point is the nearest.
+    in_region = shapely.contains_xy(region, centroid[:, 0], centroid[:, 1])
+    own = nearest_site(sites, centroid) == np.arange(d)
+    projected = has_mass & ~(in_region & own)
+
+    if distinct is not None:  # coincident points after the first get nothing (module docstring)
+        m, second, projected = (
+            _scatter(m, distinct, n, 0.0),
+            _scatter(second, distinct, n, 0.0),
+            _scatter(projected, distinct, n, False),
+        )
+        raw, centroid = _scatter(raw, distinct, n, pts), _scatter(centroid, distinct, n, pts)
+    result = CVTResult(pts, region, tess, m, centroid, projected, second, raw)
+    if projected.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nearest = shapely.shortest_line(result.cells[projected], shapely.points(centroid[projected]))
+        centroid[projected] = shapely.get_coordinates(nearest)[0::2]
+    return result

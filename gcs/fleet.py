@@ -1,0 +1,229 @@
+"""The fleet manager: one control tick, telemetry -> region/density -> CVT -> control -> setpoints.
+
+It owns no socket and does not know which backend it drives: it talks to ``Vehicle`` objects
+and a ``Backend`` only through their interface. Per-UAV state is kept in arrays in fleet-file
+order, indexed by each UAV's row; state that must follow a UAV through reconfigurations (the
+controller's d_hat, the targets' history) is keyed by id where it lives.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from shapely.geometry.base import BaseGeometry
+
+from gcs.battery import Phase, ScheduleScheduler, UavStatus
+from gcs.config import FleetConfig
+from gcs.control import Controller
+from gcs.coverage.cvt import CVTResult, cvt
+from gcs.coverage.density import Gaussian
+from gcs.coverage.motion import TargetHistory
+from gcs.coverage.region import MovingPolygon
+from gcs.vehicles.base import Backend, Flight
+
+# Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
+COVERING, RETURNING, LANDING, CHARGING, LAUNCHING = (int(p) for p in Phase)
+FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    uav: str
+    kind: str
+    detail: str = ""
+
+    def as_dict(self) -> dict[str, object]:
+        out: dict[str, object] = {"t": round(self.t, 6), "uav": self.uav, "kind": self.kind}
+        if self.detail:
+            out["detail"] = self.detail
+        return out
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """Everything one tick saw and did; arrays have one row per UAV, in fleet-file order."""
+
+    t: float
+    ids: list[str]
+    phase: NDArray[np.int_]  # (n,) Phase codes
+    position: NDArray[np.float64]  # (n, 2)
+    altitude: NDArray[np.float64]  # (n,)
+    airborne: NDArray[np.bool_]  # (n,) not on the ground
+    covering: NDArray[np.bool_]  # (n,) in the tessellation this tick
+    target: NDArray[np.float64]  # (n, 2) centroid or transit waypoint; NaN if not controlled
+    error: NDArray[np.float64]  # (n,) |p - c| for covering UAVs; NaN otherwise
+    command: NDArray[np.float64]  # (n, 2) velocity sent; zeros if none
+    mass: NDArray[np.float64]  # (n,) m_i for covering UAVs; NaN otherwise
+    inside: NDArray[np.bool_]  # (n,) inside D(t)
+    region: BaseGeometry
+    voronoi_a: NDArray[np.float64]  # (V, 2) the cells' shared edges inside the region: starts
+    voronoi_b: NDArray[np.float64]  # (V, 2) and ends
+    usv: NDArray[np.float64]  # (2,)
+    coverage_cost: float
+    events: list[Event] = field(default_factory=list)
+    cvt_s: float = 0.0  # wall time of the coverage step
+    tick_s: float = 0.0  # wall time of the whole tick (telemetry to setpoints)
+
+
+class FleetManager:
+    def __init__(
+        self,
+        config: FleetConfig,
+        backend: Backend,
+        controller: Controller,
+        scheduler: ScheduleScheduler,
+        region: MovingPolygon,
+    ) -> None:
+        self.config = config
+        self.backend = backend
+        self.controller = controller
+        self.scheduler = scheduler
+        self.region = region
+        self.ids = [u.id for u in config.uavs]
+        self.row = {uav: i for i, uav in enumerate(self.ids)}
+        n = len(self.ids)
+        self.sigma = np.array(config.density.sigma, dtype=float)
+        self.max_speed = np.array([config.uav_max_speed(i) for i in range(n)])
+        self.altitude = np.array([config.uav_altitude(i) for i in range(n)])
+        self.phase = np.full(n, -1)  # Phase codes; -1 until the first tick has seen the fleet
+        self.since = np.zeros(n)  # when each UAV entered its phase
+        self.waypoint = np.full((n, 2), np.nan)  # a returning UAV's target, flying to the USV
+        self.caught_up = np.zeros(n, dtype=bool)  # its waypoint has reached the USV and rides on it
+        self._targets = TargetHistory()
+        self._repaired = False
+        self.last_cvt: CVTResult | None = None
+
+    def _set_phase(self, row: int, phase: int, t: float) -> None:
+        self.phase[row] = phase
+        self.since[row] = t
+
+    def tick(self, t: float, dt: float) -> TickRecord:
+        started = time.perf_counter()
+        cvt_s = 0.0
+        events: list[Event] = []
+        vehicles = self.backend.vehicles
+        tel = self.backend.telemetry()
+        usv = self.backend.usv().position
+        positions = tel.position
+        flying = tel.flight == FLYING
+        if self.phase[0] < 0:  # first tick: whoever is in the air covers, the rest wait on the pad
+            self.phase[:] = np.where(flying, COVERING, CHARGING)
+
+        region, repaired = self.region.polygon_at(t)
+        if repaired != self._repaired:
+            detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
+            events.append(Event(t, "", "region_repaired" if repaired else "region_valid", detail))
+            self._repaired = repaired
+
+        # What the vehicles report moves the mission on.
+        for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)):
+            self._set_phase(row, CHARGING, t)
+            events.append(Event(t, self.ids[row], "landed"))
+        for row in np.flatnonzero((self.phase == LAUNCHING) & flying):
+            self._set_phase(row, COVERING, t)
+            events.append(Event(t, self.ids[row], "rejoin"))
+        gap = positions - usv
+        near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
+        for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv):
+            vehicles[self.ids[row]].land()
+            self.controller.release(self.ids[row])
+            self._set_phase(row, LANDING, t)
+
+        statuses = [
+            UavStatus(uav, phase, position, since, battery)
+            for uav, phase, position, since, battery in zip(
+                self.ids, self.phase.tolist(), positions, self.since.tolist(), tel.battery.tolist(), strict=True
+            )
+        ]
+        decisions = self.scheduler.decide(t, statuses, usv)
+        for uav in decisions.leave:
+            row = self.row[uav]
+            self._set_phase(row, RETURNING, t)
+            self.waypoint[row] = positions[row]
+            self.caught_up[row] = False
+            events.append(Event(t, uav, "leave"))
+        for uav in decisions.charged:
+            events.append(Event(t, uav, "charged"))
+        for uav in decisions.launch:
+            row = self.row[uav]
+            vehicles[uav].takeoff(float(self.altitude[row]))
+            self._set_phase(row, LAUNCHING, t)
+            events.append(Event(t, uav, "launch"))
+
+        covering = flying & (self.phase == COVERING)
+        returning = flying & (self.phase == RETURNING)
+        n = len(self.ids)
+        target = np.full((n, 2), np.nan)
+        mass = np.zeros(n)
+        voronoi_a = voronoi_b = np.zeros((0, 2))
+        cost = 0.0
+        cover_rows = covering.nonzero()[0]
+        if cover_rows.size:
+            cvt_started = time.perf_counter()
+            result = cvt(positions[cover_rows], region, Gaussian(usv, self.sigma))
+            cvt_s = time.perf_counter() - cvt_started
+            self.last_cvt = result
+            target[cover_rows] = result.centroid
+            mass[cover_rows] = result.mass
+            if result.tessellation is not None:
+                voronoi_a, voronoi_b = result.tessellation.voronoi_a, result.tessellation.voronoi_b
+            cost = result.locational_cost()
+        if returning.any():
+            self._fly_waypoints(returning, usv, self.config.transit.speed * dt)
+            target[returning] = self.waypoint[returning]
+
+        command = np.zeros((n, 2))
+        controlled = (covering | returning).nonzero()[0]
+        ids = [self.ids[row] for row in controlled]
+        c_dot = self._targets.velocity(ids, target[controlled], positions[controlled], dt)
+        if controlled.size:
+            e = positions[controlled] - target[controlled]
+            command[controlled] = self.controller.step(
+                t, dt, ids, e, c_dot, mass[controlled], self.max_speed[controlled]
+            )
+            for row, uav in zip(controlled, ids, strict=True):
+                vehicles[uav].send_velocity(command[row])
+
+        gap = positions - target
+        return TickRecord(
+            t=t,
+            ids=self.ids,
+            phase=self.phase.copy(),
+            position=positions,
+            altitude=tel.altitude,
+            airborne=tel.flight != LANDED,
+            covering=covering,
+            target=target,
+            error=np.where(covering, np.hypot(gap[:, 0], gap[:, 1]), np.nan),
+            command=command,
+            mass=np.where(covering, mass, np.nan),
+            inside=shapely.contains_xy(region, positions[:, 0], positions[:, 1]),
+            region=region,
+            voronoi_a=voronoi_a,
+            voronoi_b=voronoi_b,
+            usv=usv.copy(),
+            coverage_cost=cost,
+            events=events,
+            cvt_s=cvt_s,
+            tick_s=time.perf_counter() - started,
+        )
+
+    def _fly_waypoints(self, returning: NDArray[np.bool_], usv: NDArray[np.float64], step: float) -> None:
+        """Each returning UAV's waypoint flies to the USV at transit speed, then rides on it."""
+        gap = usv - self.waypoint
+        distance = np.hypot(gap[:, 0], gap[:, 1])
+        arrive = returning & (self.caught_up | (distance <= step))
+        self.caught_up |= arrive
+        on_way = returning & ~arrive
+        self.waypoint[arrive] = usv
+        self.waypoint[on_way] += gap[on_way] * (step / distance[on_way])[:, None]
+
+    def hold_all(self) -> None:
+        """Tell every vehicle to stop: on exit, interrupt or error, nothing keeps streaming."""
+        for vehicle in self.backend.vehicles.values():
+            vehicle.hold()

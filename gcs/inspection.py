@@ -1,0 +1,40 @@
+"""``gcs inspect``: the run summary, recomputed from a recording alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.recording import read_run
+from gcs.summary import RunArrays, summarize
+
+
+def inspect_recording(path: str | Path) -> dict[str, Any]:
+    """The same summary ``gcs run`` printed, from the per-tick values in the recording."""
+    run = read_run(path)
+    info, state = run.info, run.state
+    arrays = RunArrays(
+        t=run.t,
+        covering=state["covering"].astype(bool),
+        airborne=state["airborne"].astype(bool),
+        error=state["error"].astype(float),
+        position=np.stack([state["x"], state["y"]], axis=2).astype(float),
+        command_speed=state["command_speed"].astype(float),
+        inside=state["inside"].astype(bool),
+        coverage_cost=run.coverage_cost,
+    )
+    wall = float(run.end["wall_time_s"]) if "wall_time_s" in run.end else run.wall_span_s
+    return summarize(
+        arrays,
+        float(info["settle_s"]),
+        float(info["dt"]),
+        mode=info.get("mode"),
+        controller=info.get("controller"),
+        uavs=len(info["uavs"]),
+        events=[e.as_dict() for e in run.events],
+        wall_time_s=wall,
+        rrd=str(path),
+        interrupted=bool(run.end.get("interrupted", not run.end)),
+    )

@@ -1,0 +1,426 @@
+"""The rerun recording of a run: written tick by tick, and read back by ``gcs inspect``.
+
+Writing: ticks are buffered and sent every ``flush_every`` ticks as columns (``send_columns``),
+then flushed to the file, so that even a ``kill -9`` leaves a recording readable up to its last
+flush. Per tick it holds the region polygon, the Voronoi cells, the targets, the UAVs and the
+USV on the map; per-UAV tracking errors as time series; the fleet's state as plain values
+(``fleet/state``, float64, what ``gcs inspect`` recomputes the summary from); and the events.
+
+Timelines: ``sim_time`` (mission seconds) and ``tick``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import uuid
+import warnings
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")  # no telemetry from a flight tool
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import shapely
+from numpy.typing import NDArray
+from shapely.geometry.base import BaseGeometry
+
+from gcs.battery import Phase
+from gcs.fleet import Event, TickRecord
+
+APPLICATION_ID = "gcs"
+PHASE_NAMES = [phase.label for phase in Phase]  # fleet/state "phase" holds indices into this
+_STRIP_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
+_POSITION_TYPE = rr.components.Position2DBatch._ARROW_DATATYPE
+_CLASS_ID_TYPE = rr.components.ClassIdBatch._ARROW_DATATYPE
+
+
+class _ArrowBatch:
+    """A component batch that is already an arrow array (rerun's ComponentBatchLike protocol)."""
+
+    def __init__(self, array: pa.Array) -> None:
+        self._array = array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self._array
+
+
+def ring_strips(geometries: Sequence[BaseGeometry]) -> tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.intp]]:
+    """All polygon rings of ``geometries`` as line strips: flat xy, strip offsets, owner index."""
+    geoms = np.asarray(geometries, dtype=object)
+    if geoms.size == 0:
+        return np.zeros((0, 2), np.float32), np.zeros(1, np.int32), np.zeros(0, np.intp)
+    parts, part_owner = shapely.get_parts(geoms, return_index=True)
+    is_polygon = shapely.get_type_id(parts) == shapely.GeometryType.POLYGON
+    parts, part_owner = parts[is_polygon], part_owner[is_polygon]
+    rings, ring_part = shapely.get_rings(parts, return_index=True)
+    coords, coord_ring = shapely.get_coordinates(rings, return_index=True)
+    counts = np.bincount(coord_ring, minlength=rings.size)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    return coords.astype(np.float32), offsets, part_owner[ring_part]
+
+
+def _strips(
+    coords: NDArray[np.float32], offsets: NDArray[np.int32], strips_per_row: NDArray[np.intp]
+) -> rr.ComponentColumn:
+    values = pa.FixedSizeListArray.from_arrays(pa.array(coords.reshape(-1)), type=_STRIP_TYPE.value_type)
+    strips = pa.ListArray.from_arrays(pa.array(offsets), values, type=_STRIP_TYPE)
+    return rr.ComponentColumn(rr.LineStrips2D.descriptor_strips(), _ArrowBatch(strips), lengths=strips_per_row)
+
+
+def _arrow_column(descriptor: Any, array: pa.Array, lengths: NDArray[np.intp] | None = None) -> rr.ComponentColumn:
+    """A component column straight from an arrow array (skips rerun's per-value conversion)."""
+    return rr.ComponentColumn(descriptor, _ArrowBatch(array), lengths=lengths)
+
+
+def points_columns(
+    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, lengths: NDArray[np.intp]
+) -> list[rr.ComponentColumn]:
+    """Points2D columns: positions (and class ids), ``lengths[r]`` points in row r."""
+    values = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1))
+    positions = pa.FixedSizeListArray.from_arrays(values, type=_POSITION_TYPE)
+    columns = [_arrow_column(rr.Points2D.descriptor_positions(), positions, lengths)]
+    if class_ids is not None:
+        ids = pa.array(np.asarray(class_ids, dtype=np.uint16), type=_CLASS_ID_TYPE)
+        columns.append(_arrow_column(rr.Points2D.descriptor_class_ids(), ids, lengths))
+    return columns
+
+
+def scalars_column(values: NDArray[np.float64]) -> rr.ComponentColumn:
+    """A Scalars column: one row per tick, each row all of ``values[r]`` (one series each)."""
+    rows = np.atleast_2d(np.asarray(values, dtype=np.float64).T).T
+    return _arrow_column(
+        rr.Scalars.descriptor_scalars(), pa.array(rows.reshape(-1)), np.full(rows.shape[0], rows.shape[1])
+    )
+
+
+def segments_column(starts: Sequence[NDArray[np.float64]], ends: Sequence[NDArray[np.float64]]) -> rr.ComponentColumn:
+    """A LineStrips2D column: for each row (tick), its segments starts[r][k] -> ends[r][k] as 2-point strips."""
+    counts = np.array([a.shape[0] for a in starts], dtype=np.intp)
+    a = np.concatenate(starts) if len(starts) else np.zeros((0, 2))
+    b = np.concatenate(ends) if len(ends) else np.zeros((0, 2))
+    coords = np.stack([a, b], axis=1).reshape(-1, 2).astype(np.float32)
+    offsets = np.arange(0, 2 * counts.sum() + 1, 2, dtype=np.int32)
+    return _strips(coords, offsets, counts)
+
+
+def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
+    """A LineStrips2D column with, for each row (tick), every ring of that row's geometries."""
+    flat: list[BaseGeometry] = []
+    row_of_geom: list[int] = []
+    for row, geoms in enumerate(rows):
+        flat.extend(geoms)
+        row_of_geom.extend([row] * len(geoms))
+    coords, offsets, owner = ring_strips(flat)
+    row_of_strip = np.asarray(row_of_geom, dtype=np.intp)[owner] if owner.size else owner
+    return _strips(coords, offsets, np.bincount(row_of_strip, minlength=len(rows)))
+
+
+# Colours: UAVs black, centroids red, the USV blue, the region blue (the paper's Fig. 3).
+UAV_COLOR = (20, 20, 20)
+CENTROID_COLOR = (220, 30, 30)
+USV_COLOR = (30, 90, 220)
+REGION_COLOR = (40, 110, 230)
+CELL_COLOR = (120, 120, 120)
+
+
+@dataclass
+class _Buffer:
+    t: list[float] = field(default_factory=list)
+    tick: list[int] = field(default_factory=list)
+    records: list[TickRecord] = field(default_factory=list)
+
+
+class Recorder:
+    """Writes a run to ``path`` as a rerun recording."""
+
+    def __init__(self, path: str | Path, info: dict[str, Any], config_yaml: str, flush_every: int = 25) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.ids: list[str] = list(info["uavs"])
+        self.flush_every = max(1, flush_every)
+        self._buffer = _Buffer()
+        self._tick = 0
+        self._closed = False
+        # Ticks arrive as whole columns every flush, so the batcher has nothing to gather: it only
+        # woke up every few milliseconds and took CPU from the control loop.
+        self.rec = rr.RecordingStream(
+            APPLICATION_ID, recording_id=str(uuid.uuid4()), batcher_config=rr.ChunkBatcherConfig.NEVER()
+        )
+        self.rec.save(self.path)
+        self.rec.log("run/info", rr.AnyValues(**info, phases=PHASE_NAMES), static=True)
+        self.rec.log("run/config", rr.TextDocument(config_yaml, media_type="text/markdown"), static=True)
+        self.rec.log(
+            "map",
+            rr.AnnotationContext([(i, uav) for i, uav in enumerate(self.ids)]),
+            static=True,
+        )
+        self.rec.log("map/region", rr.LineStrips2D.from_fields(colors=[REGION_COLOR], radii=[0.8]), static=True)
+        self.rec.log("map/cells", rr.LineStrips2D.from_fields(colors=[CELL_COLOR], radii=[0.4]), static=True)
+        self.rec.log(
+            "map/uavs", rr.Points2D.from_fields(colors=[UAV_COLOR], radii=[2.5], show_labels=True), static=True
+        )
+        self.rec.log("map/targets", rr.Points2D.from_fields(colors=[CENTROID_COLOR], radii=[2.0]), static=True)
+        self.rec.log("map/usv", rr.Points2D.from_fields(colors=[USV_COLOR], radii=[4.0], labels=["USV"]), static=True)
+        self.rec.log("fleet/tracking_error", rr.SeriesLines(names=self.ids), static=True)
+        self.rec.log("fleet/compute_ms", rr.SeriesLines(names=["tick", "coverage step"]), static=True)
+        self.rec.flush()
+
+    def add_tick(self, record: TickRecord) -> None:
+        self._buffer.t.append(record.t)
+        self._buffer.tick.append(self._tick)
+        self._buffer.records.append(record)
+        self._tick += 1
+        if len(self._buffer.records) >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the buffered ticks and push them to the file."""
+        buf = self._buffer
+        if buf.records:
+            self._send(buf)
+            self._buffer = _Buffer()
+        self.rec.flush()
+
+    def _send(self, buf: _Buffer) -> None:
+        rec, records = self.rec, buf.records
+        times = [
+            rr.TimeColumn("sim_time", duration=np.array(buf.t)),
+            rr.TimeColumn("tick", sequence=np.array(buf.tick)),
+        ]
+        n = len(self.ids)
+        rows = len(records)
+        uav_index = np.arange(n)
+
+        rec.send_columns("map/region", indexes=times, columns=[strips_column([[r.region] for r in records])])
+        rec.send_columns(
+            "map/cells",
+            indexes=times,
+            columns=[segments_column([r.voronoi_a for r in records], [r.voronoi_b for r in records])],
+        )
+
+        positions = np.concatenate([r.position for r in records])
+        per_row = np.full(rows, n)
+        rec.send_columns(
+            "map/uavs", indexes=times, columns=points_columns(positions, np.tile(uav_index, rows), per_row)
+        )
+        covering = [np.flatnonzero(np.isfinite(r.target[:, 0])) for r in records]
+        targets = np.concatenate([r.target[c] for r, c in zip(records, covering, strict=True)]).reshape(-1, 2)
+        rec.send_columns(
+            "map/targets",
+            indexes=times,
+            columns=points_columns(targets, np.concatenate(covering), np.array([c.size for c in covering])),
+        )
+        rec.send_columns(
+            "map/usv",
+            indexes=times,
+            columns=points_columns(np.stack([r.usv for r in records]), None, np.ones(rows, int)),
+        )
+
+        state = {
+            "x": positions[:, 0],
+            "y": positions[:, 1],
+            "altitude": np.concatenate([r.altitude for r in records]),
+            "error": np.concatenate([r.error for r in records]),
+            "covering": np.concatenate([r.covering for r in records]),
+            "airborne": np.concatenate([r.airborne for r in records]),
+            "inside": np.concatenate([r.inside for r in records]),
+            "command_speed": np.concatenate([np.hypot(r.command[:, 0], r.command[:, 1]) for r in records]),
+            "mass": np.concatenate([r.mass for r in records]),
+            "phase": np.concatenate([r.phase for r in records]).astype(np.int64),
+        }
+        # Arrow arrays go through AnyValues as they are (a numpy array would be split per value).
+        state_columns = rr.AnyValues.columns(**{k: pa.array(v) for k, v in state.items()}).partition(per_row)
+        rec.send_columns("fleet/state", indexes=times, columns=state_columns)
+        rec.send_columns(
+            "fleet/coverage_cost", indexes=times, columns=[scalars_column(np.array([r.coverage_cost for r in records]))]
+        )
+        rec.send_columns(
+            "fleet/covering",
+            indexes=times,
+            columns=[scalars_column(np.array([r.covering.sum() for r in records], float))],
+        )
+        timing = np.array([[r.tick_s, r.cvt_s] for r in records]) * 1e3
+        rec.send_columns("fleet/compute_ms", indexes=times, columns=[scalars_column(timing)])
+        # One series per UAV on one plot; NaN (a gap) while a UAV is not covering.
+        rec.send_columns(
+            "fleet/tracking_error", indexes=times, columns=[scalars_column(np.stack([r.error for r in records]))]
+        )
+        for row, record in enumerate(records):
+            for event in record.events:
+                rec.set_time("sim_time", duration=buf.t[row])
+                rec.set_time("tick", sequence=buf.tick[row])
+                text = f"t={event.t:.2f}s {event.uav or 'fleet'}: {event.kind}" + (
+                    f" ({event.detail})" if event.detail else ""
+                )
+                level = rr.TextLogLevel.WARN if event.kind in ("region_repaired", "lost") else rr.TextLogLevel.INFO
+                rec.log(
+                    "events",
+                    rr.TextLog(text, level=level),
+                    rr.AnyValues(
+                        event_t=event.t, event_uav=event.uav, event_kind=event.kind, event_detail=event.detail
+                    ),
+                )
+
+    def close(self, end: dict[str, Any]) -> None:
+        """Write what is buffered and the end-of-run values, and finish the file (footer)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.flush()
+        self.rec.log("run/end", rr.AnyValues(**end), static=True)
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading back
+
+
+class RecordingError(Exception):
+    """The file is not a gcs recording, or cannot be read at all."""
+
+
+@dataclass
+class RecordedRun:
+    info: dict[str, Any]
+    end: dict[str, Any]
+    t: NDArray[np.float64]  # (ticks,)
+    state: dict[str, NDArray[Any]]  # each (ticks, n)
+    coverage_cost: NDArray[np.float64]  # (ticks,)
+    events: list[Event]
+    wall_span_s: float  # wall-clock span of the log, for runs that never wrote their end
+
+
+def _first(values: pa.Array) -> Any:
+    item = values[0].as_py()
+    if isinstance(item, list) and len(item) == 1:
+        return item[0]
+    return item
+
+
+def _durations_s(column: pa.Array) -> NDArray[np.float64]:
+    return column.cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
+
+
+def _stream_chunks(path: Path) -> Iterator[Any]:
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer" is expected of an interrupted recording
+        try:
+            stream = RrdReader(path).stream()
+        except (RuntimeError, ValueError) as first_error:
+            stream = None
+            repaired = _repair_copy(path, first_error)
+        if stream is not None:
+            yield from stream
+            return
+        try:
+            yield from RrdReader(repaired).stream()
+        except (RuntimeError, ValueError) as error:
+            raise RecordingError(f"{path}: not a readable rerun recording ({error})") from None
+        finally:
+            repaired.unlink(missing_ok=True)
+
+
+def _repair_copy(path: Path, error: Exception) -> Path:
+    """A readable copy of a recording whose tail was cut mid-message (the writer was killed).
+
+    rerun's own ``rrd merge --continue-on-error`` keeps every complete message.
+    """
+    fd, name = tempfile.mkstemp(suffix=".rrd")
+    os.close(fd)
+    out = Path(name)
+    cmd = [sys.executable, "-m", "rerun", "rrd", "merge", "--continue-on-error", "-o", str(out), str(path)]
+    env = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
+    if proc.returncode != 0 or out.stat().st_size == 0:
+        out.unlink(missing_ok=True)
+        raise RecordingError(f"{path}: not a readable rerun recording ({error})")
+    return out
+
+
+def _event_field(batch: pa.RecordBatch, name: str) -> list[Any]:
+    if name not in batch.schema.names:
+        return [""] * batch.num_rows
+    return [value[0] if value else "" for value in batch.column(name).to_pylist()]
+
+
+def read_run(path: str | Path) -> RecordedRun:
+    """Everything ``gcs inspect`` needs, from the recording alone, with rerun's reader."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: no such file")
+    info: dict[str, Any] = {}
+    end: dict[str, Any] = {}
+    state_parts: dict[str, list[Any]] = {}
+    cost_t: list[NDArray[np.float64]] = []
+    cost_v: list[NDArray[np.float64]] = []
+    state_t: list[NDArray[np.float64]] = []
+    events: list[tuple[float, Event]] = []
+    log_times: list[int] = []
+    for chunk in _stream_chunks(path):
+        entity = chunk.entity_path
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "log_time" in names:
+            lt = batch.column("log_time").cast(pa.int64()).to_numpy(zero_copy_only=False)
+            if lt.size:
+                log_times += [int(lt.min()), int(lt.max())]
+        if entity == "/run/info":
+            info = {name: _first(batch.column(name)) for name in names if not name.startswith("rerun.")}
+        elif entity == "/run/end":
+            end = {name: _first(batch.column(name)) for name in names if not name.startswith("rerun.")}
+        elif entity == "/fleet/state":
+            state_t.append(_durations_s(batch.column("sim_time")))
+            for name in names:
+                if name.startswith("rerun.") or name in ("sim_time", "tick", "log_time"):
+                    continue
+                state_parts.setdefault(name, []).append(batch.column(name))
+        elif entity == "/fleet/coverage_cost":
+            cost_t.append(_durations_s(batch.column("sim_time")))
+            cost_v.append(batch.column("Scalars:scalars").flatten().to_numpy(zero_copy_only=False))
+        elif entity == "/events":
+            # Each value is a one-item list; rerun leaves out a component that was an empty string.
+            fields = {
+                name: _event_field(batch, name) for name in ("event_t", "event_uav", "event_kind", "event_detail")
+            }
+            for row in range(batch.num_rows):
+                ev = Event(
+                    float(fields["event_t"][row]),
+                    *(str(fields[k][row]) for k in ("event_uav", "event_kind", "event_detail")),
+                )
+                events.append((ev.t, ev))
+    if not info or not state_t:
+        raise RecordingError(f"{path}: not a gcs run recording (no run/info or fleet/state)")
+
+    n = len(info["uavs"])
+    t = np.concatenate(state_t)
+    order = np.argsort(t, kind="stable")
+    state: dict[str, NDArray[Any]] = {}
+    for name, columns in state_parts.items():
+        flat = np.concatenate([c.flatten().to_numpy(zero_copy_only=False) for c in columns])
+        state[name] = flat.reshape(-1, n)[order]
+    ct = np.concatenate(cost_t) if cost_t else np.zeros(0)
+    cv = np.concatenate(cost_v) if cost_v else np.zeros(0)
+    cost = np.zeros(t.size)
+    if ct.size:
+        lookup = dict(zip(ct.tolist(), cv.tolist(), strict=True))
+        cost = np.array([lookup.get(x, 0.0) for x in t[order].tolist()])
+    span = (max(log_times) - min(log_times)) / 1e9 if log_times else 0.0
+    return RecordedRun(
+        info=info,
+        end=end,
+        t=t[order],
+        state=state,
+        coverage_cost=cost,
+        events=[ev for _, ev in sorted(events, key=lambda item: item[0])],
+        wall_span_s=span,
+    )

@@ -1,0 +1,235 @@
+"""``gcs run``: build the fleet from a fleet file, fly it tick by tick, record it, summarise it."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from types import FrameType
+from typing import Any, TextIO
+
+import numpy as np
+
+from gcs import __version__
+from gcs.battery import ScheduleScheduler
+from gcs.config import ConfigError, FleetConfig, dump_fleet
+from gcs.control import make_controller
+from gcs.coverage.region import MovingPolygon
+from gcs.fleet import Event, FleetManager, TickRecord
+from gcs.recording import Recorder
+from gcs.summary import RunMetrics
+from gcs.vehicles.base import Backend
+
+# The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose.
+FLUSH_EVERY_S = 2.0
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    mock: bool = True
+    duration: float | None = None
+    rrd: Path | None = None
+    summary: Path | None = None
+    quiet: bool = False
+    source: str = "fleet file"
+
+
+def default_rrd_path(config: FleetConfig, mock: bool) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{'mock' if mock else 'mavlink'}-{config.controller.kind}.rrd"
+
+
+def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
+    if options.mock:
+        from gcs.vehicles.mock import MockBackend
+
+        return MockBackend(config, options.source)
+    raise ConfigError(
+        options.source,
+        None,
+        "this version of gcs flies the built-in kinematic mock only: add --mock (MAVLink endpoints come next)",
+    )
+
+
+class _Stop:
+    """Set by SIGINT/SIGTERM; the loop finishes its tick, then writes everything and exits 130."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+@contextmanager
+def _signals_to(handler: _Stop) -> Iterator[None]:
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for sig in previous:
+            signal.signal(sig, handler)
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def run_fleet(
+    config: FleetConfig,
+    options: RunOptions,
+    out: TextIO = sys.stdout,
+    on_tick: Callable[[TickRecord], None] | None = None,
+) -> tuple[dict[str, Any], int]:
+    """Fly ``config`` to the end (or to an interrupt); returns the summary and the exit status."""
+    duration = options.duration if options.duration is not None else config.run.duration
+    dt = 1.0 / config.run.rate_hz
+    ticks = max(1, round(duration * config.run.rate_hz))
+    backend = make_backend(config, options)
+    region = MovingPolygon.random(
+        np.array(config.region.polygon, dtype=float),
+        speed_range=(config.region.vertex_speed[0], config.region.vertex_speed[1]),
+        redraw_s=config.region.redraw_s,
+        horizon_s=duration + config.region.redraw_s,
+        seed=config.run.seed,
+    )
+    c = config.controller
+    controller = make_controller(c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain)
+    fleet = FleetManager(config, backend, controller, ScheduleScheduler(config.battery.schedule), region)
+    rrd = options.rrd or default_rrd_path(config, options.mock)
+    ids = [u.id for u in config.uavs]
+    info = {
+        "mode": backend.mode,
+        "controller": c.kind,
+        "uavs": ids,
+        "dt": dt,
+        "settle_s": config.run.settle_s,
+        "rate_hz": config.run.rate_hz,
+        "seed": config.run.seed,
+        "gcs_version": __version__,
+    }
+    recorder = Recorder(rrd, info, dump_fleet(config), flush_every=max(1, round(FLUSH_EVERY_S / dt)))
+    metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt)
+    events: list[Event] = []
+    stop = _Stop()
+    started = time.perf_counter()
+    interrupted = False
+    progress = _Progress(out, ticks, enabled=not options.quiet)
+    try:
+        with _signals_to(stop):
+            for k in range(ticks):
+                if stop.requested:
+                    interrupted = True
+                    break
+                t = k * dt
+                record = fleet.tick(t, dt)
+                recorder.add_tick(record)
+                metrics.add(
+                    record.t,
+                    record.covering,
+                    record.airborne,
+                    record.error,
+                    record.position,
+                    np.hypot(record.command[:, 0], record.command[:, 1]),
+                    record.inside,
+                    record.coverage_cost,
+                )
+                for event in record.events:
+                    events.append(event)
+                    progress.event(event)
+                if on_tick is not None:
+                    on_tick(record)
+                progress.update(k + 1, t)
+                backend.advance_to(t + dt)
+            interrupted = interrupted or stop.requested
+    finally:
+        fleet.hold_all()
+        wall = time.perf_counter() - started
+        recorder.close({"wall_time_s": wall, "ticks": metrics.ticks, "interrupted": interrupted})
+        backend.close()
+        progress.done()
+    summary = metrics.summary(
+        mode=backend.mode,
+        controller=c.kind,
+        uavs=len(ids),
+        events=[e.as_dict() for e in events],
+        wall_time_s=wall,
+        rrd=str(rrd),
+        interrupted=interrupted,
+    )
+    if options.summary is not None:
+        options.summary.parent.mkdir(parents=True, exist_ok=True)
+        options.summary.write_text(json.dumps(summary, indent=2) + "\n")
+    return summary, (130 if interrupted else 0)
+
+
+class _Progress:
+    """Event lines and, on a terminal, a one-line progress bar on stderr."""
+
+    def __init__(self, out: TextIO, total: int, enabled: bool) -> None:
+        self.out, self.total, self.enabled = out, total, enabled
+        self.tty = enabled and sys.stderr.isatty()
+        self._last = 0.0
+
+    def event(self, event: Event) -> None:
+        if self.enabled:
+            self._clear()
+            who = event.uav or "fleet"
+            detail = f"  ({event.detail})" if event.detail else ""
+            print(f"  t={event.t:7.2f}s  {who:<8} {event.kind}{detail}", file=self.out, flush=True)
+
+    def update(self, done: int, t: float) -> None:
+        if not self.tty:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.1 and done < self.total:
+            return
+        self._last = now
+        width = 30
+        filled = int(width * done / self.total)
+        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] t={t:6.1f}s {100 * done / self.total:5.1f}%")
+        sys.stderr.flush()
+
+    def _clear(self) -> None:
+        if self.tty:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+
+    def done(self) -> None:
+        self._clear()
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The one-screen summary printed at the end of a run (and by ``gcs inspect``)."""
+    te = summary["tracking_error_m"]
+
+    def m(value: float | None, unit: str = " m") -> str:
+        return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.4f}{unit}"
+
+    air, cover, cost = summary["airborne"], summary["covering"], summary["coverage_cost"]
+    speedup = summary["sim_time_s"] / max(summary["wall_time_s"], 1e-9)
+    lines = [
+        f"gcs run: {summary['mode']}, controller {summary['controller']}, {summary['uavs']} UAVs"
+        + ("  [interrupted]" if summary.get("interrupted") else ""),
+        f"  simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s wall"
+        f" ({speedup:.0f}x real time), {summary['ticks']} ticks",
+        f"  tracking error  settled rms {m(te['settled_rms'])}   settled max {m(te['settled_max'])}"
+        f"   final max {m(te['final_max'])}",
+        f"  airborne        {air['min']}..{air['max']}"
+        f"   covering {cover['min']}..{cover['max']} (mean {cover['mean']:.2f})",
+        f"  coverage cost   mean {cost['mean']:.2f}   final {cost['final']:.2f} m^2",
+        f"  min separation  {m(summary['min_separation_m'])}"
+        f"   max command {m(summary['max_command_speed_mps'], ' m/s')}"
+        f"   outside region {summary['time_outside_region_s']:.2f} s",
+    ]
+    kinds: dict[str, int] = {}
+    for event in summary["events"]:
+        kinds[event["kind"]] = kinds.get(event["kind"], 0) + 1
+    if kinds:
+        lines.append("  events          " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
+    lines.append(f"  recording       {summary['rrd']}")
+    return "\n".join(lines)

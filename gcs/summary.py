@@ -1,0 +1,157 @@
+"""The run summary of CONTRACT.md, computed from per-tick samples.
+
+A live run appends each tick's samples to a ``RunMetrics``; ``gcs inspect`` fills one from the
+arrays read back from a recording. Both compute the summary with the same vectorised function,
+``summarize``, so they print the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+
+@lru_cache(maxsize=65)
+def _pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    return np.triu_indices(n, 1)
+
+
+def min_pairwise_distance(points: NDArray[np.float64]) -> float:
+    """The smallest distance between two of the points (inf for fewer than two)."""
+    if points.shape[0] < 2:
+        return float("inf")
+    if points.shape[0] <= 64:
+        i, j = _pairs(points.shape[0])
+        gap = points[i] - points[j]
+        return float(np.sqrt(np.min(gap[:, 0] ** 2 + gap[:, 1] ** 2)))
+    distance, _ = cKDTree(points).query(points, k=2)
+    return float(distance[:, 1].min())
+
+
+def min_covering_separation(position: NDArray[np.float64], covering: NDArray[np.bool_]) -> float:
+    """Smallest horizontal distance between two covering UAVs over all ticks: (ticks, n, 2)."""
+    n = position.shape[1] if position.ndim == 3 else 0
+    if n < 2:
+        return float("inf")
+    if n <= 64:
+        i, j = _pairs(n)
+        gap = position[:, i, :] - position[:, j, :]
+        d2 = np.where(covering[:, i] & covering[:, j], gap[..., 0] ** 2 + gap[..., 1] ** 2, np.inf)
+        return float(np.sqrt(d2.min()))
+    rows = np.flatnonzero(covering.sum(axis=1) >= 2)
+    return min((min_pairwise_distance(position[r][covering[r]]) for r in rows), default=float("inf"))
+
+
+@dataclass(frozen=True)
+class RunArrays:
+    """Per-tick samples of a run: (ticks,) or (ticks, n) arrays, n UAVs in fleet-file order."""
+
+    t: NDArray[np.float64]
+    covering: NDArray[np.bool_]
+    airborne: NDArray[np.bool_]
+    error: NDArray[np.float64]  # |p - c|, NaN where not covering
+    position: NDArray[np.float64]  # (ticks, n, 2)
+    command_speed: NDArray[np.float64]
+    inside: NDArray[np.bool_]
+    coverage_cost: NDArray[np.float64]  # (ticks,)
+
+
+def settled_mask(t: NDArray[np.float64], covering: NDArray[np.bool_], settle_s: float) -> NDArray[np.bool_]:
+    """Ticks at least settle_s after the start and after every change of the covering set."""
+    if t.size == 0:
+        return np.zeros(0, dtype=bool)
+    changed = np.zeros(t.size, dtype=bool)
+    changed[0] = True
+    changed[1:] = np.any(covering[1:] != covering[:-1], axis=1)
+    last_change = np.maximum.accumulate(np.where(changed, t, -np.inf))
+    return t - last_change >= settle_s - 1e-9
+
+
+def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[str, Any]:
+    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time."""
+    ticks = run.t.size
+    err = np.where(run.covering, run.error, np.nan)
+    settled = settled_mask(run.t, run.covering, settle_s)
+    settled_err = err[settled]
+    settled_err = settled_err[np.isfinite(settled_err)]
+    final = err[-1][np.isfinite(err[-1])] if ticks else np.zeros(0)
+
+    separation = min_covering_separation(run.position, run.covering)
+
+    def counts(values: NDArray[np.int_]) -> dict[str, float]:
+        arr = values if values.size else np.zeros(1, dtype=int)
+        return {"min": int(arr.min()), "max": int(arr.max()), "mean": round(float(arr.mean()), 4)}
+
+    outside_ticks = int(np.sum(np.any(run.covering & ~run.inside, axis=1))) if ticks else 0
+    out: dict[str, Any] = {
+        "mode": meta.get("mode"),
+        "controller": meta.get("controller"),
+        "sim_time_s": round(float(run.t[-1] - run.t[0] + dt), 6) if ticks else 0.0,
+        "wall_time_s": round(float(meta.get("wall_time_s", 0.0)), 3),
+        "ticks": int(ticks),
+        "uavs": meta.get("uavs"),
+        "events": meta.get("events", []),
+        "tracking_error_m": {
+            "final_max": float(final.max()) if final.size else 0.0,
+            "settled_max": float(settled_err.max()) if settled_err.size else None,
+            "settled_rms": float(np.sqrt(np.mean(settled_err**2))) if settled_err.size else None,
+        },
+        "airborne": counts(run.airborne.sum(axis=1)),
+        "covering": counts(run.covering.sum(axis=1)),
+        "coverage_cost": {
+            "mean": float(run.coverage_cost.mean()) if ticks else 0.0,
+            "final": float(run.coverage_cost[-1]) if ticks else 0.0,
+        },
+        "min_separation_m": None if separation == float("inf") else separation,
+        "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else 0.0,
+        "time_outside_region_s": round(outside_ticks * dt, 6),
+        "rrd": meta.get("rrd"),
+    }
+    if meta.get("interrupted"):
+        out["interrupted"] = True
+    return out
+
+
+@dataclass
+class RunMetrics:
+    """Collects a live run's samples tick by tick (cheap appends) for ``summarize``."""
+
+    settle_s: float
+    dt: float
+    _rows: dict[str, list[Any]] = field(default_factory=lambda: {name: [] for name in RunArrays.__dataclass_fields__})
+
+    @property
+    def ticks(self) -> int:
+        return len(self._rows["t"])
+
+    def add(
+        self,
+        t: float,
+        covering: NDArray[np.bool_],
+        airborne: NDArray[np.bool_],
+        error: NDArray[np.float64],
+        position: NDArray[np.float64],
+        command_speed: NDArray[np.float64],
+        inside: NDArray[np.bool_],
+        coverage_cost: float,
+    ) -> None:
+        rows = self._rows
+        rows["t"].append(t)
+        rows["covering"].append(covering)
+        rows["airborne"].append(airborne)
+        rows["error"].append(error)
+        rows["position"].append(position)
+        rows["command_speed"].append(command_speed)
+        rows["inside"].append(inside)
+        rows["coverage_cost"].append(coverage_cost)
+
+    def arrays(self) -> RunArrays:
+        return RunArrays(**{name: np.array(values) for name, values in self._rows.items()})
+
+    def summary(self, **meta: Any) -> dict[str, Any]:
+        return summarize(self.arrays(), self.settle_s, self.dt, **meta)

@@ -1,0 +1,115 @@
+"""The one vehicle interface the fleet manager drives, whatever is behind it.
+
+Two backends implement it: the kinematic mock (``gcs.vehicles.mock``) and MAVLink autopilots.
+Positions and velocities are in the shared local ENU frame, metres and m/s, horizontal only;
+each vehicle holds its own altitude.
+"""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class Flight(enum.IntEnum):
+    """Where a vehicle is in its own flight, as it reports it (integers, to sit in arrays)."""
+
+    LANDED = 0
+    TAKING_OFF = 1
+    FLYING = 2  # airborne and accepting velocity setpoints
+    LANDING = 3
+
+
+class UavTelemetry(NamedTuple):
+    """One vehicle's latest report."""
+
+    id: str
+    position: NDArray[np.float64]  # (2,) ENU m
+    velocity: NDArray[np.float64]  # (2,) ENU m/s
+    altitude: float  # m above the take-off surface
+    flight: Flight
+    battery: float = float("nan")  # state of charge, 0..1; NaN when unknown
+    link_ok: bool = True
+    mode: str = ""
+
+
+@dataclass(frozen=True)
+class FleetTelemetry:
+    """Every vehicle's latest report at once, one row per vehicle in fleet-file order."""
+
+    position: NDArray[np.float64]  # (n, 2)
+    velocity: NDArray[np.float64]  # (n, 2)
+    altitude: NDArray[np.float64]  # (n,)
+    flight: NDArray[np.int_]  # (n,) Flight codes
+    battery: NDArray[np.float64]  # (n,) NaN where unknown
+    link_ok: NDArray[np.bool_]  # (n,)
+
+    @classmethod
+    def of(cls, reports: list[UavTelemetry]) -> FleetTelemetry:
+        return cls(
+            position=np.array([r.position for r in reports], dtype=float).reshape(-1, 2),
+            velocity=np.array([r.velocity for r in reports], dtype=float).reshape(-1, 2),
+            altitude=np.array([r.altitude for r in reports], dtype=float),
+            flight=np.array([int(r.flight) for r in reports], dtype=int),
+            battery=np.array([r.battery for r in reports], dtype=float),
+            link_ok=np.array([r.link_ok for r in reports], dtype=bool),
+        )
+
+
+@dataclass(frozen=True)
+class UsvTelemetry:
+    position: NDArray[np.float64]  # (2,) ENU m: the density's centre and the landing pad
+    velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+
+
+class Vehicle(ABC):
+    """A UAV the fleet manager can command."""
+
+    id: str
+
+    @abstractmethod
+    def telemetry(self) -> UavTelemetry:
+        """The latest known state."""
+
+    @abstractmethod
+    def send_velocity(self, velocity: NDArray[np.float64]) -> None:
+        """Fly at this horizontal ENU velocity (m/s), holding altitude, until the next command."""
+
+    @abstractmethod
+    def land(self) -> None:
+        """Land on the USV's pad (the USV is where the vehicle is told to be)."""
+
+    @abstractmethod
+    def takeoff(self, altitude: float) -> None:
+        """Take off from where it stands to ``altitude`` metres and hover there."""
+
+    @abstractmethod
+    def hold(self) -> None:
+        """Stop and hold position (used on exit, interrupt or error)."""
+
+
+class Backend(ABC):
+    """A fleet of vehicles plus the USV, and the passage of time."""
+
+    vehicles: dict[str, Vehicle]  # in fleet-file order
+    mode: str  # "mock" or "mavlink": reported in the run summary, never branched on by the fleet
+
+    def telemetry(self) -> FleetTelemetry:
+        """Every vehicle's latest report, in fleet-file order."""
+        return FleetTelemetry.of([vehicle.telemetry() for vehicle in self.vehicles.values()])
+
+    @abstractmethod
+    def usv(self) -> UsvTelemetry:
+        """The USV's latest state."""
+
+    @abstractmethod
+    def advance_to(self, t: float) -> None:
+        """Let time run until mission time t (s): integrate the mock, or wait for the clock."""
+
+    def close(self) -> None:  # noqa: B027 (a backend with nothing to release need not override it)
+        """Release links and processes; vehicles have already been told to hold."""

@@ -1,0 +1,86 @@
+"""The built-in kinematic mock as a backend: ``gcs run --mock``.
+
+An adapter only: the plant is ``sim_backend.kinematic``; this maps it onto the ``Vehicle``
+interface. Time is simulated, so ``advance_to`` integrates instead of waiting.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.config import ConfigError, FleetConfig
+from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UavTelemetry, UsvTelemetry, Vehicle
+from sim_backend.disturbance import RotatingWind
+from sim_backend.kinematic import FLYING, LANDED, LANDING, TAKING_OFF, KinematicFleet, KinematicUsv
+
+# The plant's phase codes are the interface's Flight codes, so arrays pass through unchanged.
+assert (LANDED, TAKING_OFF, FLYING, LANDING) == (Flight.LANDED, Flight.TAKING_OFF, Flight.FLYING, Flight.LANDING)
+
+
+class MockVehicle(Vehicle):
+    def __init__(self, fleet: KinematicFleet, index: int, uav_id: str) -> None:
+        self._fleet, self._i, self.id = fleet, index, uav_id
+
+    def telemetry(self) -> UavTelemetry:
+        f, i = self._fleet, self._i
+        return UavTelemetry(
+            id=self.id,
+            position=f.position[i].copy(),
+            velocity=f.velocity[i].copy(),
+            altitude=float(f.altitude[i]),
+            flight=Flight(int(f.phase[i])),
+        )
+
+    def send_velocity(self, velocity: NDArray[np.float64]) -> None:
+        if self._fleet.phase[self._i] == FLYING:
+            self._fleet.command[self._i] = velocity
+
+    def land(self) -> None:
+        self._fleet.land(self._i)
+
+    def takeoff(self, altitude: float) -> None:
+        self._fleet.takeoff(self._i, altitude)
+
+    def hold(self) -> None:
+        self._fleet.command[self._i] = 0.0
+
+
+class MockBackend(Backend):
+    mode = "mock"
+
+    def __init__(self, config: FleetConfig, source: str = "fleet file") -> None:
+        starts = []
+        for index, uav in enumerate(config.uavs):
+            if uav.start is None:
+                raise ConfigError(source, f"uavs.{index}.start", f"the mock needs a start position for {uav.id!r}")
+            starts.append(uav.start)
+        self._usv = KinematicUsv(np.array(config.usv.start, dtype=float), np.array(config.usv.velocity, dtype=float))
+        self._fleet = KinematicFleet(
+            position=np.array(starts, dtype=float),
+            altitude=np.array([config.uav_altitude(i) for i in range(len(config.uavs))]),
+            usv=self._usv,
+            wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
+            substeps=config.mock.substeps,
+            climb_rate=config.mock.climb_rate,
+            descent_rate=config.mock.descent_rate,
+        )
+        self.vehicles = {uav.id: MockVehicle(self._fleet, i, uav.id) for i, uav in enumerate(config.uavs)}
+
+    def telemetry(self) -> FleetTelemetry:
+        f = self._fleet
+        n = f.position.shape[0]
+        return FleetTelemetry(
+            position=f.position.copy(),
+            velocity=f.velocity.copy(),
+            altitude=f.altitude.copy(),
+            flight=f.phase.copy(),
+            battery=np.full(n, np.nan),
+            link_ok=np.ones(n, dtype=bool),
+        )
+
+    def usv(self) -> UsvTelemetry:
+        return UsvTelemetry(self._usv.position(self._fleet.t), self._usv.velocity.copy())
+
+    def advance_to(self, t: float) -> None:
+        self._fleet.advance(t)

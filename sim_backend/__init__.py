@@ -1,0 +1,1 @@
+"""Simulated vehicles for gcs: the kinematic mock plant (and, later, MAVLink mock vehicles)."""
