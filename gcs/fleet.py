@@ -61,8 +61,9 @@ class TickRecord:
     mass: NDArray[np.float64]  # (n,) m_i for covering UAVs; NaN otherwise
     inside: NDArray[np.bool_]  # (n,) inside D(t)
     region: BaseGeometry
-    voronoi_a: NDArray[np.float64]  # (V, 2) the cells' shared edges inside the region: starts
-    voronoi_b: NDArray[np.float64]  # (V, 2) and ends
+    cell_a: NDArray[np.float64]  # (S, 2) every covering UAV's cell boundary as segments a -> b,
+    cell_b: NDArray[np.float64]  # (S, 2) the cell on the left of each
+    cell_owner: NDArray[np.intp]  # (S,) the row (fleet-file order) of the UAV whose cell it bounds
     usv: NDArray[np.float64]  # (2,)
     coverage_cost: float
     events: list[Event] = field(default_factory=list)
@@ -160,7 +161,8 @@ class FleetManager:
         n = len(self.ids)
         target = np.full((n, 2), np.nan)
         mass = np.zeros(n)
-        voronoi_a = voronoi_b = np.zeros((0, 2))
+        cell_a = cell_b = np.zeros((0, 2))
+        cell_owner = np.zeros(0, dtype=np.intp)
         cost = 0.0
         cover_rows = covering.nonzero()[0]
         if cover_rows.size:
@@ -171,7 +173,8 @@ class FleetManager:
             target[cover_rows] = result.centroid
             mass[cover_rows] = result.mass
             if result.tessellation is not None:
-                voronoi_a, voronoi_b = result.tessellation.voronoi_a, result.tessellation.voronoi_b
+                tess = result.tessellation
+                cell_a, cell_b, cell_owner = tess.edge_a, tess.edge_b, cover_rows[tess.edge_owner]
             cost = result.locational_cost()
         if returning.any():
             self._fly_waypoints(returning, usv, self.config.transit.speed * dt)
@@ -204,8 +207,9 @@ class FleetManager:
             mass=np.where(covering, mass, np.nan),
             inside=shapely.contains_xy(region, positions[:, 0], positions[:, 1]),
             region=region,
-            voronoi_a=voronoi_a,
-            voronoi_b=voronoi_b,
+            cell_a=cell_a,
+            cell_b=cell_b,
+            cell_owner=cell_owner,
             usv=usv.copy(),
             coverage_cost=cost,
             events=events,

@@ -100,14 +100,20 @@ def scalars_column(values: NDArray[np.float64]) -> rr.ComponentColumn:
     )
 
 
-def segments_column(starts: Sequence[NDArray[np.float64]], ends: Sequence[NDArray[np.float64]]) -> rr.ComponentColumn:
-    """A LineStrips2D column: for each row (tick), its segments starts[r][k] -> ends[r][k] as 2-point strips."""
+def segments_columns(
+    starts: Sequence[NDArray[np.float64]], ends: Sequence[NDArray[np.float64]], owners: Sequence[NDArray[np.intp]]
+) -> list[rr.ComponentColumn]:
+    """LineStrips2D columns: for each row (tick) its segments a -> b as 2-point strips, each with
+    the class id of its owner (so that a cell is drawn in its UAV's colour)."""
     counts = np.array([a.shape[0] for a in starts], dtype=np.intp)
     a = np.concatenate(starts) if len(starts) else np.zeros((0, 2))
     b = np.concatenate(ends) if len(ends) else np.zeros((0, 2))
     coords = np.stack([a, b], axis=1).reshape(-1, 2).astype(np.float32)
     offsets = np.arange(0, 2 * counts.sum() + 1, 2, dtype=np.int32)
-    return _strips(coords, offsets, counts)
+    ids = pa.array(
+        np.concatenate(owners).astype(np.uint16) if len(owners) else np.zeros(0, np.uint16), type=_CLASS_ID_TYPE
+    )
+    return [_strips(coords, offsets, counts), _arrow_column(rr.LineStrips2D.descriptor_class_ids(), ids, counts)]
 
 
 def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
@@ -127,7 +133,17 @@ UAV_COLOR = (20, 20, 20)
 CENTROID_COLOR = (220, 30, 30)
 USV_COLOR = (30, 90, 220)
 REGION_COLOR = (40, 110, 230)
-CELL_COLOR = (120, 120, 120)
+CELL_PALETTE = [  # one colour per UAV's cell (tab10)
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+]
 
 
 @dataclass
@@ -156,13 +172,15 @@ class Recorder:
         self.rec.save(self.path)
         self.rec.log("run/info", rr.AnyValues(**info, phases=PHASE_NAMES), static=True)
         self.rec.log("run/config", rr.TextDocument(config_yaml, media_type="text/markdown"), static=True)
+        # Class id = a UAV's row: its label, and its colour for its cell.
+        palette = [CELL_PALETTE[i % len(CELL_PALETTE)] for i in range(len(self.ids))]
         self.rec.log(
             "map",
-            rr.AnnotationContext([(i, uav) for i, uav in enumerate(self.ids)]),
+            rr.AnnotationContext([rr.AnnotationInfo(i, uav, palette[i]) for i, uav in enumerate(self.ids)]),
             static=True,
         )
         self.rec.log("map/region", rr.LineStrips2D.from_fields(colors=[REGION_COLOR], radii=[0.8]), static=True)
-        self.rec.log("map/cells", rr.LineStrips2D.from_fields(colors=[CELL_COLOR], radii=[0.4]), static=True)
+        self.rec.log("map/cells", rr.LineStrips2D.from_fields(radii=[0.4]), static=True)
         self.rec.log(
             "map/uavs", rr.Points2D.from_fields(colors=[UAV_COLOR], radii=[2.5], show_labels=True), static=True
         )
@@ -202,7 +220,9 @@ class Recorder:
         rec.send_columns(
             "map/cells",
             indexes=times,
-            columns=[segments_column([r.voronoi_a for r in records], [r.voronoi_b for r in records])],
+            columns=segments_columns(
+                [r.cell_a for r in records], [r.cell_b for r in records], [r.cell_owner for r in records]
+            ),
         )
 
         positions = np.concatenate([r.position for r in records])
