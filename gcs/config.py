@@ -206,10 +206,6 @@ class FleetConfig(Strict):
         uav = self.uavs[index]
         return uav.max_speed if uav.max_speed is not None else self.uav_defaults.max_speed
 
-    def uav_autopilot(self, index: int) -> str:
-        uav = self.uavs[index]
-        return uav.autopilot or self.uav_defaults.autopilot
-
 
 # ---------------------------------------------------------------------------------------------
 # Loading and overrides

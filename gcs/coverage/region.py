@@ -87,8 +87,3 @@ class MovingPolygon:
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         """D(t), valid and polygonal, and whether it needed repair at this t."""
         return repair(shapely.polygons(self.vertices_at(t)))
-
-
-def static_region(vertices: ArrayLike) -> BaseGeometry:
-    """A fixed polygon from a vertex list, repaired if needed."""
-    return repair(shapely.Polygon(np.asarray(vertices, dtype=float)))[0]
