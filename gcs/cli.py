@@ -1,6 +1,6 @@
 """The ``gcs`` command line: argument parsing and exit codes only.
 
-Exit status: 0 success; 2 bad input (one message, no traceback); 130 interrupted; 1 a bug.
+Exit status: 0 success; 2 bad input (one message, no traceback); 130 interrupted; 1 anything else.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 from gcs import __version__
 from gcs.config import ConfigError
 
-EXIT_OK, EXIT_BUG, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -62,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="seed of the random draws (overrides run.seed)")
     run.add_argument("--quiet", action="store_true", help="print only the summary at the end")
 
+    sim = sub.add_parser("sim", help="serve FILE's MAVLink endpoints with mock vehicles, until Ctrl-C")
+    sim.add_argument("--fleet", required=True, type=Path, help="the fleet file whose endpoints to serve")
+    sim.add_argument("--fast", action="store_true", help="skip the long waits of a fresh autopilot (EKF, GPS)")
+    sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    sim.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
     inspect = sub.add_parser("inspect", help="metrics of a finished run, from its recording alone")
     inspect.add_argument("rrd", type=Path, help="the run's .rrd recording")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -92,9 +98,43 @@ def _cmd_run(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         source=str(args.fleet),
     )
-    summary, status = run_fleet(config, options)
+    from gcs.vehicles.mavlink.backend import PreflightError
+
+    try:
+        summary, status = run_fleet(config, options)
+    except PreflightError as exc:
+        print(f"gcs: error: the fleet did not become ready: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     print(format_summary(summary), flush=True)
     return status
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    import signal
+
+    from gcs.config import load_fleet
+    from sim_backend.server import serve
+
+    config = load_fleet(args.fleet, args.overrides)
+    stopping = {"now": False}
+
+    def stop(signum: int, frame: object) -> None:
+        stopping["now"] = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+
+    def report(line: str) -> None:
+        if not args.quiet:
+            print(f"gcs sim: {line}", flush=True)
+
+    try:
+        serve(config, fast=args.fast, stop=lambda: stopping["now"], report=report)
+    except OSError as exc:
+        print(f"gcs: error: {args.fleet}: cannot serve the endpoints: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    report("stopped")
+    return EXIT_OK
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
@@ -121,7 +161,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {"run": _cmd_run, "inspect": _cmd_inspect, "bench": _cmd_bench}
+    handlers = {"run": _cmd_run, "sim": _cmd_sim, "inspect": _cmd_inspect, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except ConfigError as exc:

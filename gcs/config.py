@@ -72,6 +72,8 @@ class DensityConfig(Strict):
 class UsvConfig(Strict):
     start: Point = Field(default=[0.0, 0.0], description="mock USV start [x, y] m")
     velocity: Point = Field(default=[0.0, 0.0], description="mock USV constant velocity [vx, vy] m/s")
+    endpoint: str | None = Field(default=None, description="MAVLink boat: its telemetry is the density's centre")
+    sysid: int = Field(default=250, ge=1, le=255, description="the boat's MAVLink system id")
 
 
 class BasisConfig(Strict):
@@ -133,6 +135,43 @@ class MockConfig(Strict):
     descent_rate: PositiveFloat = Field(default=5.0, description="landing descent rate, m/s")
 
 
+class OriginConfig(Strict):
+    """The shared frame's origin: ENU metres are measured from here (WGS-84)."""
+
+    lat: float = Field(default=-35.363261, ge=-90, le=90, description="latitude, degrees")
+    lon: float = Field(default=149.165230, ge=-180, le=180, description="longitude, degrees")
+    alt: float = Field(default=584.0, description="altitude above mean sea level, m")
+
+
+class MavlinkConfig(Strict):
+    telemetry_hz: PositiveFloat = Field(default=20.0, description="GLOBAL_POSITION_INT rate asked of each vehicle, Hz")
+    link_timeout_s: PositiveFloat = Field(default=3.0, description="silent this long: the UAV is lost")
+    command_timeout_s: PositiveFloat = Field(default=1.0, description="wait for a COMMAND_ACK, then resend")
+    command_retries: int = Field(default=3, ge=0, description="resends of an unacknowledged command")
+    ready_timeout_s: PositiveFloat = Field(default=180.0, description="give up if the fleet is not airborne by then")
+
+
+class SimConfig(Strict):
+    """How the MAVLink mock vehicles of ``gcs sim`` behave (defaults: as ArduPilot SITL was seen to)."""
+
+    velocity_tau_s: NonNegativeFloat = Field(default=0.6, description="first-order velocity response; 0: ideal")
+    dead_time_s: NonNegativeFloat = Field(default=0.1, description="delay before a setpoint takes effect")
+    max_speed: PositiveFloat = Field(default=15.0, description="the vehicles' own speed limit, m/s")
+    physics_hz: PositiveFloat = Field(default=200.0, description="integration rate of the mock vehicles")
+    heartbeat_after_s: NonNegativeFloat = Field(default=1.0, description="silence after start")
+    arming_after_s: NonNegativeFloat = Field(default=20.0, description="arming refused before this")
+    gps_after_s: NonNegativeFloat = Field(default=39.0, description="no position (and no GUIDED) before this")
+    fast: bool = Field(default=False, description="shorten the three waits above to a second, for tests")
+    climb_rate: PositiveFloat = Field(default=1.2, description="take-off climb, m/s (10 m in about 9 s)")
+    descent_rate: PositiveFloat = Field(default=1.0, description="LAND descent, m/s")
+    guided_timeout_s: PositiveFloat = Field(default=3.0, description="ArduPilot: no setpoint this long, then brake")
+    brake_s: PositiveFloat = Field(default=1.5, description="ArduPilot: time to brake to a hold")
+    offboard_loss_s: PositiveFloat = Field(default=1.0, description="PX4: no setpoint this long, then failsafe to Hold")
+    battery_wh: PositiveFloat = Field(default=60.0, description="battery capacity, Wh")
+    hover_w: PositiveFloat = Field(default=350.0, description="power drawn in the air, W")
+    charge_w: PositiveFloat = Field(default=400.0, description="charging power on the ground, W")
+
+
 class UavDefaults(Strict):
     altitude: PositiveFloat | None = Field(default=None, description="flight altitude, m; default 10 + 3 * index")
     max_speed: PositiveFloat = Field(default=15.0, description="command speed cap, m/s")
@@ -142,7 +181,8 @@ class UavDefaults(Strict):
 class UavConfig(Strict):
     id: str = Field(min_length=1)
     start: Point | None = Field(default=None, description="mock start [x, y] m")
-    endpoint: str | None = Field(default=None, description="MAVLink connection string")
+    endpoint: str | None = Field(default=None, description="MAVLink connection string (udpin:, udpout:, tcp:)")
+    sysid: int | None = Field(default=None, ge=1, le=254, description="MAVLink system id; default: row + 1")
     autopilot: Literal["ardupilot", "px4"] | None = None
     altitude: PositiveFloat | None = None
     max_speed: PositiveFloat | None = None
@@ -159,6 +199,9 @@ class FleetConfig(Strict):
     run: RunConfig = RunConfig()
     mock: MockConfig = MockConfig()
     uav_defaults: UavDefaults = UavDefaults()
+    origin: OriginConfig = OriginConfig()
+    mavlink: MavlinkConfig = MavlinkConfig()
+    sim: SimConfig = SimConfig()
     uavs: list[UavConfig] = Field(min_length=1)
 
     @field_validator("uavs")
@@ -201,6 +244,14 @@ class FleetConfig(Strict):
         if self.uav_defaults.altitude is not None:
             return self.uav_defaults.altitude
         return 10.0 + 3.0 * index  # distinct altitudes, a few metres apart
+
+    def uav_sysid(self, index: int) -> int:
+        uav = self.uavs[index]
+        return uav.sysid if uav.sysid is not None else index + 1
+
+    def uav_autopilot(self, index: int) -> str:
+        uav = self.uavs[index]
+        return uav.autopilot or self.uav_defaults.autopilot
 
     def uav_max_speed(self, index: int) -> float:
         uav = self.uavs[index]

@@ -95,6 +95,7 @@ class FleetManager:
         self.since = np.zeros(n)  # when each UAV entered its phase
         self.waypoint = np.full((n, 2), np.nan)  # a returning UAV's target, flying to the USV
         self.caught_up = np.zeros(n, dtype=bool)  # its waypoint has reached the USV and rides on it
+        self.link_ok = np.ones(n, dtype=bool)
         self._targets = TargetHistory()
         self._repaired = False
         self.last_cvt: CVTResult | None = None
@@ -115,6 +116,15 @@ class FleetManager:
         if self.phase[0] < 0:  # first tick: whoever is in the air covers, the rest wait on the pad
             self.phase[:] = np.where(flying, COVERING, CHARGING)
 
+        for uav, kind, detail in self.backend.drain_events():  # what the autopilots said
+            events.append(Event(t, uav, kind, detail))
+        # A UAV silent too long is lost: out of the tessellation until it is heard again.
+        link_ok = tel.link_ok
+        for row in np.flatnonzero(link_ok != self.link_ok):
+            events.append(Event(t, self.ids[row], "recovered" if link_ok[row] else "lost"))
+        self.link_ok = link_ok.copy()
+        flying &= link_ok
+
         region, repaired = self.region.polygon_at(t)
         if repaired != self._repaired:
             detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
@@ -124,15 +134,15 @@ class FleetManager:
         # What the vehicles report moves the mission on.
         for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)):
             self._set_phase(row, CHARGING, t)
+            self.controller.release(self.ids[row])
             events.append(Event(t, self.ids[row], "landed"))
         for row in np.flatnonzero((self.phase == LAUNCHING) & flying):
             self._set_phase(row, COVERING, t)
             events.append(Event(t, self.ids[row], "rejoin"))
         gap = positions - usv
         near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
-        for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv):
-            vehicles[self.ids[row]].land()
-            self.controller.release(self.ids[row])
+        for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
+            vehicles[self.ids[row]].land()  # it keeps tracking the USV on the way down
             self._set_phase(row, LANDING, t)
 
         statuses = [
@@ -158,6 +168,7 @@ class FleetManager:
 
         covering = flying & (self.phase == COVERING)
         returning = flying & (self.phase == RETURNING)
+        landing = link_ok & (self.phase == LANDING) & (tel.flight == int(Flight.LANDING))
         n = len(self.ids)
         target = np.full((n, 2), np.nan)
         mass = np.zeros(n)
@@ -176,12 +187,13 @@ class FleetManager:
                 tess = result.tessellation
                 cell_a, cell_b, cell_owner = tess.edge_a, tess.edge_b, cover_rows[tess.edge_owner]
             cost = result.locational_cost()
-        if returning.any():
-            self._fly_waypoints(returning, usv, self.config.transit.speed * dt)
-            target[returning] = self.waypoint[returning]
+        to_usv = returning | landing
+        if to_usv.any():
+            self._fly_waypoints(to_usv, usv, self.config.transit.speed * dt)
+            target[to_usv] = self.waypoint[to_usv]
 
         command = np.zeros((n, 2))
-        controlled = (covering | returning).nonzero()[0]
+        controlled = (covering | to_usv).nonzero()[0]
         ids = [self.ids[row] for row in controlled]
         c_dot = self._targets.velocity(ids, target[controlled], positions[controlled], dt)
         if controlled.size:

@@ -19,7 +19,7 @@ import numpy as np
 
 from gcs import __version__
 from gcs.battery import ScheduleScheduler
-from gcs.config import ConfigError, FleetConfig, dump_fleet
+from gcs.config import FleetConfig, dump_fleet
 from gcs.control import make_controller
 from gcs.coverage.region import MovingPolygon
 from gcs.fleet import Event, FleetManager, TickRecord
@@ -51,11 +51,9 @@ def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
         from gcs.vehicles.mock import MockBackend
 
         return MockBackend(config, options.source)
-    raise ConfigError(
-        options.source,
-        None,
-        "this version of gcs flies the built-in kinematic mock only: add --mock (MAVLink endpoints come next)",
-    )
+    from gcs.vehicles.mavlink.backend import MavlinkBackend
+
+    return MavlinkBackend(config, options.source)
 
 
 class _Stop:
@@ -117,11 +115,15 @@ def run_fleet(
     metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt)
     events: list[Event] = []
     stop = _Stop()
-    started = time.perf_counter()
     interrupted = False
     progress = _Progress(out, ticks, enabled=not options.quiet)
+    started = time.perf_counter()
     try:
         with _signals_to(stop):
+            altitudes = {uav: config.uav_altitude(i) for i, uav in enumerate(ids)}
+            backend.preflight(altitudes, config.mavlink.ready_timeout_s, progress.note, stop=lambda: stop.requested)
+            backend.start_mission()
+            started = time.perf_counter()
             for k in range(ticks):
                 if stop.requested:
                     interrupted = True
@@ -149,6 +151,7 @@ def run_fleet(
             interrupted = interrupted or stop.requested
     finally:
         fleet.hold_all()
+        backend.hold_all_and_wait()
         wall = time.perf_counter() - started
         recorder.close({"wall_time_s": wall, "ticks": metrics.ticks, "interrupted": interrupted})
         backend.close()
@@ -175,6 +178,12 @@ class _Progress:
         self.out, self.total, self.enabled = out, total, enabled
         self.tty = enabled and sys.stderr.isatty()
         self._last = 0.0
+
+    def note(self, text: str) -> None:
+        """A line of what is going on before the mission (connecting, taking off)."""
+        if self.enabled:
+            self._clear()
+            print(f"  {text}", file=self.out, flush=True)
 
     def event(self, event: Event) -> None:
         if self.enabled:

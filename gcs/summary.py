@@ -36,7 +36,7 @@ def min_pairwise_distance(points: NDArray[np.float64]) -> float:
 def min_covering_separation(position: NDArray[np.float64], covering: NDArray[np.bool_]) -> float:
     """Smallest horizontal distance between two covering UAVs over all ticks: (ticks, n, 2)."""
     n = position.shape[1] if position.ndim == 3 else 0
-    if n < 2:
+    if n < 2 or position.shape[0] == 0:
         return float("inf")
     if n <= 64:
         i, j = _pairs(n)
@@ -75,6 +75,10 @@ def settled_mask(t: NDArray[np.float64], covering: NDArray[np.bool_], settle_s: 
 def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[str, Any]:
     """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time."""
     ticks = run.t.size
+    if ticks == 0:  # stopped before the mission began: every per-tick array is empty
+        n = int(meta.get("uavs") or 0)
+        empty_b, empty_f = np.zeros((0, n), dtype=bool), np.zeros((0, n))
+        run = RunArrays(run.t, empty_b, empty_b, empty_f, np.zeros((0, n, 2)), empty_f, empty_b, np.zeros(0))
     err = np.where(run.covering, run.error, np.nan)
     settled = settled_mask(run.t, run.covering, settle_s)
     settled_err = err[settled]

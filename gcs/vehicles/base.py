@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -110,6 +111,21 @@ class Backend(ABC):
     @abstractmethod
     def advance_to(self, t: float) -> None:
         """Let time run until mission time t (s): integrate the mock, or wait for the clock."""
+
+    def drain_events(self) -> list[tuple[str, str, str]]:
+        """What the vehicles said since the last call: (uav id, kind, detail); none by default."""
+        return []
+
+    def preflight(  # noqa: B027 (vehicles that start in the air need nothing)
+        self, altitudes: dict[str, float], timeout_s: float, report: Callable[[str], None], stop: Callable[[], bool]
+    ) -> None:
+        """Bring every vehicle into the air, ready for velocity setpoints, before the mission."""
+
+    def start_mission(self) -> None:  # noqa: B027
+        """Mission time 0 is now."""
+
+    def hold_all_and_wait(self) -> None:  # noqa: B027
+        """After every vehicle was told to hold: wait briefly for them to acknowledge."""
 
     def close(self) -> None:  # noqa: B027 (a backend with nothing to release need not override it)
         """Release links and processes; vehicles have already been told to hold."""

@@ -1,0 +1,230 @@
+"""The MAVLink backend: PX4 and ArduPilot vehicles over UDP or TCP, flown in real time.
+
+Links are opened once per distinct endpoint; vehicles sharing an endpoint are told apart by
+their system id. Positions come from GLOBAL_POSITION_INT and are converted, for the whole fleet
+at once, to the shared ENU frame around the fleet file's ``origin``. The USV is a MAVLink boat
+(``usv.endpoint``) or, without one, the fleet file's constant-velocity USV in mission time.
+Time is the wall clock: ``advance_to(t)`` sleeps until the tick's deadline, scheduled from the
+mission's start so that the loop does not drift, and records how late each tick woke up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.config import ConfigError, FleetConfig
+from gcs.geodesy import LocalFrame
+from gcs.vehicles.base import Backend, FleetTelemetry, UsvTelemetry
+from gcs.vehicles.mavlink.link import Link, LinkHub
+from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
+
+
+class PreflightError(Exception):
+    """Vehicles that never became ready to cover, with the reason each gave."""
+
+
+class MavlinkBackend(Backend):
+    mode = "mavlink"
+
+    def __init__(
+        self, config: FleetConfig, source: str = "fleet file", clock: Callable[[], float] = time.monotonic
+    ) -> None:
+        m = config.mavlink
+        self.clock = clock
+        self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
+        self.timings = MavlinkTimings(
+            command_timeout_s=m.command_timeout_s,
+            command_retries=m.command_retries,
+            link_timeout_s=m.link_timeout_s,
+        )
+        self._pending_events: list[tuple[str, str, str]] = []
+        self.links: dict[str, Link] = {}
+        self.vehicles: dict[str, MavlinkVehicle] = {}  # type: ignore[assignment]
+        seen: dict[tuple[str, int], str] = {}
+        for index, uav in enumerate(config.uavs):
+            if not uav.endpoint:
+                raise ConfigError(
+                    source,
+                    f"uavs.{index}.endpoint",
+                    f"{uav.id!r} needs an endpoint to fly over MAVLink (or use --mock)",
+                )
+            sysid = config.uav_sysid(index)
+            key = (uav.endpoint, sysid)
+            if key in seen:
+                raise ConfigError(
+                    source, f"uavs.{index}.sysid", f"{uav.id!r} and {seen[key]!r} share endpoint and sysid {sysid}"
+                )
+            seen[key] = uav.id
+            link = self._link(uav.endpoint, source, f"uavs.{index}.endpoint")
+            self.vehicles[uav.id] = MavlinkVehicle(
+                uav.id, link, sysid, telemetry_hz=m.telemetry_hz, timings=self.timings, clock=clock, events=self._event
+            )
+        self.boat: MavlinkVehicle | None = None
+        if config.usv.endpoint:
+            link = self._link(config.usv.endpoint, source, "usv.endpoint")
+            self.boat = MavlinkVehicle(
+                "usv",
+                link,
+                config.usv.sysid,
+                telemetry_hz=m.telemetry_hz,
+                timings=self.timings,
+                clock=clock,
+                events=self._event,
+            )
+        self._usv_start = np.array(config.usv.start, dtype=float)
+        self._usv_velocity = np.array(config.usv.velocity, dtype=float)
+        self.hub = LinkHub(list(self.links.values()))
+        for vehicle in self._all():
+            self.hub.route(vehicle.link, vehicle.sysid, vehicle.handle)
+        self.hub.start()
+        self._t0: float | None = None
+        self._heartbeat_sent = -math.inf
+        self.lateness: list[float] = []  # s each tick woke after its deadline
+
+    def _link(self, url: str, source: str, key: str) -> Link:
+        if url not in self.links:
+            try:
+                self.links[url] = Link(url)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(source, key, f"cannot open {url!r}: {exc}") from None
+        return self.links[url]
+
+    def _all(self) -> list[MavlinkVehicle]:
+        return [*self.vehicles.values(), *([self.boat] if self.boat is not None else [])]
+
+    def _event(self, uav: str, kind: str, detail: str) -> None:
+        self._pending_events.append((uav, kind, detail))
+
+    def drain_events(self) -> list[tuple[str, str, str]]:
+        events, self._pending_events = self._pending_events, []
+        return events
+
+    # -- telemetry ----------------------------------------------------------------------------
+
+    def _update(self) -> float:
+        now = self.clock()
+        if now - self._heartbeat_sent >= 1.0:
+            # A GCS says it is there once a second: how a vehicle on a udpout link learns where
+            # gcs is, and what tells an autopilot its ground station is alive.
+            self._heartbeat_sent = now
+            for link in self.links.values():
+                link.send(
+                    link.encoder.heartbeat_encode(
+                        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+                    )
+                )
+        for vehicle in self._all():
+            vehicle.update(now)
+        return now
+
+    def telemetry(self) -> FleetTelemetry:
+        now = self._update()
+        vehicles = list(self.vehicles.values())
+        lat = np.array([v.lat for v in vehicles])
+        lon = np.array([v.lon for v in vehicles])
+        alt = np.array([v.alt_amsl for v in vehicles])
+        east, north, _ = self.frame.to_enu(lat, lon, alt)
+        velocity = np.array([[v.velocity_ned[1], v.velocity_ned[0]] for v in vehicles]).reshape(-1, 2)
+        return FleetTelemetry(
+            position=np.stack([east, north], axis=1),
+            velocity=velocity,
+            altitude=np.array([v.rel_alt for v in vehicles]),
+            flight=np.array([int(v.flight) for v in vehicles]),
+            battery=np.array([v.battery for v in vehicles]),
+            link_ok=np.array([v.link_ok(now) for v in vehicles]),
+        )
+
+    def usv(self) -> UsvTelemetry:
+        if self.boat is not None and self.boat.position_seen:
+            east, north, _ = self.frame.to_enu(self.boat.lat, self.boat.lon, self.boat.alt_amsl)
+            v = self.boat.velocity_ned
+            return UsvTelemetry(np.array([float(east), float(north)]), np.array([v[1], v[0]]))
+        t = self.mission_time()
+        return UsvTelemetry(self._usv_start + self._usv_velocity * t, self._usv_velocity.copy())
+
+    # -- time ---------------------------------------------------------------------------------
+
+    def mission_time(self) -> float:
+        return 0.0 if self._t0 is None else self.clock() - self._t0
+
+    def start_mission(self) -> None:
+        self._t0 = self.clock()
+
+    def advance_to(self, t: float) -> None:
+        if self._t0 is None:
+            self.start_mission()
+        assert self._t0 is not None
+        deadline = self._t0 + t
+        delay = deadline - self.clock()
+        if delay > 0:
+            time.sleep(delay)
+        self.lateness.append(max(0.0, self.clock() - deadline))
+
+    # -- before the mission, and after it ----------------------------------------------------
+
+    def preflight(
+        self, altitudes: dict[str, float], timeout_s: float, report: Callable[[str], None], stop: Callable[[], bool]
+    ) -> None:
+        """Connect, take every vehicle off to its altitude and into velocity control."""
+        start = self.clock()
+        told: set[str] = set()
+        shown: dict[str, Stage] = {}
+        while True:
+            self._update()
+            for uav, vehicle in self.vehicles.items():
+                if vehicle.stage is Stage.GROUND and uav not in told:
+                    vehicle.takeoff(altitudes[uav])
+                    told.add(uav)
+                elif vehicle.stage is Stage.FLYING:
+                    vehicle.send_velocity(np.zeros(2))  # hold where it is until the mission starts
+                if shown.get(uav) is not vehicle.stage:
+                    shown[uav] = vehicle.stage
+                    report(f"{uav}: {vehicle.stage.value}" + (f" ({vehicle.mode})" if vehicle.mode else ""))
+            if all(v.stage is Stage.FLYING for v in self.vehicles.values()) or stop():
+                return
+            if self.clock() - start > timeout_s:
+                raise PreflightError(self._not_ready())
+            time.sleep(0.02)
+
+    def _not_ready(self) -> str:
+        parts = []
+        now = self.clock()
+        for uav, v in self.vehicles.items():
+            if v.stage is Stage.FLYING:
+                continue
+            if v.autopilot is None:
+                why = f"no heartbeat from sysid {v.sysid} on {v.link.url}"
+            elif not v.position_ok:
+                why = "no position fix yet"
+            else:
+                why = f"stuck in {v.stage.value} ({v.mode})"
+            last = v.statustext[-1][2] if v.statustext else ""
+            parts.append(
+                f"{uav}: {why}"
+                + (f"; last message: {last!r}" if last else "")
+                + ("" if v.link_ok(now) else "; link lost")
+            )
+        unknown = ", ".join(f"sysid {s} on {url}" for url, s, _ in self.hub.unknown)
+        return "; ".join(parts) + (f" (also heard: {unknown})" if unknown else "")
+
+    def hold_all_and_wait(self, timeout_s: float = 1.5) -> None:
+        """Every vehicle holds; give their acknowledgements a moment to arrive."""
+        for vehicle in self.vehicles.values():
+            vehicle.hold()
+        end = self.clock() + timeout_s
+        while self.clock() < end and any(v._task is not None for v in self.vehicles.values()):
+            self._update()
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self.hub.stop()
+        for link in self.links.values():
+            link.close()
+
+    def tick_lateness_p99(self) -> float:
+        return float(np.percentile(self.lateness, 99)) if self.lateness else math.nan

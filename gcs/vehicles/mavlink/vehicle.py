@@ -1,0 +1,424 @@
+"""A MAVLink UAV behind the ``Vehicle`` interface: its telemetry, commands and lifecycle.
+
+Messages arrive on the reader thread and wait in ``inbox``; ``update(now)``, called by the
+backend on the control loop's thread every tick, applies them and moves the vehicle's current
+task on. Tasks are generators that yield while they wait (for a position, an acknowledgement,
+an altitude): take-off (wait for a position, GUIDED, arm, take off, enter velocity control),
+landing, holding. Every COMMAND_LONG waits for its COMMAND_ACK, is retried with backoff on
+timeout, and a refusal is reported with the autopilot's last STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.vehicles.base import Flight, UavTelemetry, Vehicle
+from gcs.vehicles.mavlink.autopilots import COMMAND_NAMES, RESULT_NAMES, Autopilot, autopilot_for
+from gcs.vehicles.mavlink.link import Link
+
+# A task yields nothing: it is resumed on every update until it returns.
+Task = Generator[None, None, None]
+EventSink = Callable[[str, str, str], None]  # (uav id, kind, detail)
+
+
+class Stage(enum.Enum):
+    CONNECTING = "connecting"  # no HEARTBEAT yet
+    GROUND = "ground"
+    TAKEOFF = "takeoff"
+    FLYING = "flying"  # airborne in the velocity-control mode, taking setpoints
+    LANDING = "landing"
+    HOLDING = "holding"  # told to hold (on exit): no more setpoints
+
+
+_FLIGHT = {
+    Stage.CONNECTING: Flight.LANDED,
+    Stage.GROUND: Flight.LANDED,
+    Stage.TAKEOFF: Flight.TAKING_OFF,
+    Stage.FLYING: Flight.FLYING,
+    Stage.LANDING: Flight.LANDING,
+    Stage.HOLDING: Flight.FLYING,
+}
+
+# Telemetry gcs asks every vehicle for (message id -> rate in Hz; None: the position rate).
+STREAMS: dict[int, float | None] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: None,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+}
+
+
+class CommandFailed(Exception):
+    """A command the autopilot refused, or never acknowledged."""
+
+
+@dataclass
+class MavlinkTimings:
+    command_timeout_s: float = 1.0  # wait this long for a COMMAND_ACK, then resend
+    command_retries: int = 3  # resends after the first try (each waiting twice as long)
+    retry_after_s: float = 2.0  # a refused step of a lifecycle is tried again after this
+    link_timeout_s: float = 3.0  # silent this long: the link is lost
+    stream_before_offboard_s: float = 1.0  # PX4: setpoints streamed before asking for OFFBOARD
+    final_descent_m: float = 1.5  # below this a landing UAV switches to the autopilot's LAND
+    descent_speed: float = 1.5  # m/s while descending onto the USV under gcs's control
+    altitude_gain: float = 1.0  # 1/s: vertical speed per metre of altitude error
+
+
+class MavlinkVehicle(Vehicle):
+    """One UAV (sysid, compid) on a ``Link``."""
+
+    def __init__(
+        self,
+        uav_id: str,
+        link: Link,
+        sysid: int,
+        compid: int = 1,
+        telemetry_hz: float = 20.0,
+        timings: MavlinkTimings | None = None,
+        clock: Callable[[], float] | None = None,
+        events: EventSink | None = None,
+    ) -> None:
+        import time
+
+        self.id = uav_id
+        self.link = link
+        self.sysid, self.compid = sysid, compid
+        self.telemetry_hz = telemetry_hz
+        self.timings = timings or MavlinkTimings()
+        self.clock = clock or time.monotonic
+        self._events = events or (lambda uav, kind, detail: None)
+        self.inbox: deque[Any] = deque()
+        self.autopilot: Autopilot | None = None
+        self.stage = Stage.CONNECTING
+        # Latest telemetry, as the autopilot reported it.
+        self.last_heard = -math.inf
+        self.armed = False
+        self.mode = ""
+        self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.lat = self.lon = 0.0
+        self.alt_amsl = 0.0
+        self.rel_alt = 0.0
+        self.velocity_ned = np.zeros(3)
+        self.position_seen = False
+        self.gps_fix = 0
+        self.battery = math.nan
+        self.statustext: deque[tuple[float, int, str]] = deque(maxlen=8)
+        self.target_altitude = 10.0
+        self._acks: dict[int, int] = {}  # command -> last result
+        self._task: Task | None = None  # the lifecycle step under way (take-off, landing, hold)
+        self._streams: Task | None = None  # asking for telemetry, alongside
+        self._streams_requested = False
+        self._setpoint_sent_at = -math.inf
+        self._hold_stream = False  # PX4: stream zero setpoints while waiting to enter OFFBOARD
+        self.time_boot_ms = 0
+
+    # -- telemetry ------------------------------------------------------------------------
+
+    def handle(self, message: Any) -> None:
+        """Called on the reader thread: queue the message for the control thread."""
+        self.inbox.append(message)
+
+    def _apply(self, m: Any, now: float) -> None:
+        kind = m.get_type()
+        component = m.get_srcComponent()
+        if kind == "STATUSTEXT":
+            text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+            text = text.rstrip("\x00").strip()
+            self.statustext.append((now, m.severity, text))
+            if m.severity <= mavlink.MAV_SEVERITY_WARNING:
+                self._events(self.id, "statustext", text)
+            return
+        if component != self.compid:
+            return
+        self.last_heard = now
+        if kind == "HEARTBEAT":
+            if m.type == mavlink.MAV_TYPE_GCS:
+                return
+            if self.autopilot is None:
+                self.autopilot = autopilot_for(m.autopilot, m.type)
+            self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = self.autopilot.mode_name(m)
+        elif kind == "GLOBAL_POSITION_INT":
+            self.time_boot_ms = m.time_boot_ms
+            if m.lat != 0 or m.lon != 0:
+                self.lat, self.lon = m.lat * 1e-7, m.lon * 1e-7
+                self.alt_amsl, self.rel_alt = m.alt * 1e-3, m.relative_alt * 1e-3
+                self.velocity_ned = np.array([m.vx, m.vy, m.vz], dtype=float) * 1e-2
+                self.position_seen = True
+        elif kind == "GPS_RAW_INT":
+            self.gps_fix = m.fix_type
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = m.landed_state
+        elif kind == "BATTERY_STATUS":
+            if m.battery_remaining >= 0:
+                self.battery = m.battery_remaining / 100.0
+        elif kind == "SYS_STATUS":
+            if m.battery_remaining >= 0 and math.isnan(self.battery):
+                self.battery = m.battery_remaining / 100.0
+        elif kind == "COMMAND_ACK":
+            self._acks[m.command] = m.result
+
+    @property
+    def position_ok(self) -> bool:
+        """A real position solution: GLOBAL_POSITION_INT with a fix (3D GPS or better)."""
+        return self.position_seen and self.gps_fix >= 3
+
+    def link_ok(self, now: float) -> bool:
+        return now - self.last_heard <= self.timings.link_timeout_s
+
+    @property
+    def on_ground(self) -> bool:
+        if self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+            return True
+        if self.landed_state == mavlink.MAV_LANDED_STATE_UNDEFINED:
+            return not self.armed and self.rel_alt < 0.5
+        return False
+
+    def update(self, now: float) -> None:
+        """Apply what arrived, then move the current task on (control thread)."""
+        while self.inbox:
+            self._apply(self.inbox.popleft(), now)
+        if self.autopilot is None:
+            return
+        if not self._streams_requested:
+            self._streams_requested = True
+            self._streams = self._request_streams_task()
+        if self.stage is Stage.CONNECTING and self.position_seen:
+            self.stage = Stage.GROUND if self.on_ground else Stage.TAKEOFF
+            if self.stage is Stage.TAKEOFF:  # found in the air (gcs restarted): take it over
+                self.target_altitude = max(self.rel_alt, 2.0)
+                self._task = self._enter_velocity_mode()
+        elif self.stage is Stage.FLYING and self._task is None and self.mode != self.autopilot.velocity_mode:
+            # Out of velocity control (a failsafe, a pilot): say so, and take it back.
+            self._events(self.id, "mode_lost", f"in {self.mode}, not {self.autopilot.velocity_mode}")
+            self._task = self._enter_velocity_mode()
+        self._streams = _step(self._streams)
+        self._task = _step(self._task)
+        if self._hold_stream and now - self._setpoint_sent_at > 0.04:
+            self._send_setpoint(np.zeros(2), vz_down=self._altitude_hold_vz())
+
+    @property
+    def flight(self) -> Flight:
+        return _FLIGHT[self.stage]
+
+    def telemetry(self) -> UavTelemetry:
+        return UavTelemetry(
+            id=self.id,
+            position=np.zeros(2),  # the backend converts lat/lon for the whole fleet at once
+            velocity=np.array([self.velocity_ned[1], self.velocity_ned[0]]),
+            altitude=self.rel_alt,
+            flight=self.flight,
+            battery=self.battery,
+            link_ok=self.link_ok(self.clock()),
+            mode=self.mode,
+        )
+
+    # -- the Vehicle interface ---------------------------------------------------------------
+
+    def send_velocity(self, velocity: NDArray[np.float64]) -> None:
+        if self.stage is Stage.FLYING:
+            self._send_setpoint(velocity, vz_down=self._altitude_hold_vz())
+        elif self.stage is Stage.LANDING and self.rel_alt > self.timings.final_descent_m:
+            self._send_setpoint(velocity, vz_down=self.timings.descent_speed)
+
+    def takeoff(self, altitude: float) -> None:
+        if self.stage is Stage.GROUND:
+            self.target_altitude = altitude
+            self.stage = Stage.TAKEOFF
+            self._start(self._takeoff_task(altitude))
+
+    def land(self) -> None:
+        if self.stage in (Stage.FLYING, Stage.TAKEOFF):
+            self.stage = Stage.LANDING
+            self._start(self._land_task())
+
+    def hold(self) -> None:
+        """Stop in the air (BRAKE, or PX4's Hold): nothing streams after this."""
+        self._hold_stream = False
+        if self.stage in (Stage.FLYING, Stage.TAKEOFF, Stage.LANDING) and self.autopilot is not None:
+            self.stage = Stage.HOLDING
+            self._start(self._mode_task(self.autopilot.hold_mode, tries=1))
+
+    # -- sending ------------------------------------------------------------------------------
+
+    def _altitude_hold_vz(self) -> float:
+        error = self.rel_alt - self.target_altitude
+        return float(np.clip(self.timings.altitude_gain * error, -2.0, 2.0))  # down positive
+
+    def _send_setpoint(self, velocity_enu: NDArray[np.float64], vz_down: float) -> None:
+        assert self.autopilot is not None
+        # NED: north = ENU y, east = ENU x, down = -up.
+        message = self.link.encoder.set_position_target_local_ned_encode(
+            self.time_boot_ms,
+            self.sysid,
+            self.compid,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            self.autopilot.velocity_type_mask,
+            0.0,
+            0.0,
+            0.0,
+            float(velocity_enu[1]),
+            float(velocity_enu[0]),
+            vz_down,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
+        self.link.send(message)
+        self._setpoint_sent_at = self.clock()
+
+    def _send_command(self, command: int, *params: float) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.link.send(self.link.encoder.command_long_encode(self.sysid, self.compid, command, 0, *p))
+
+    # -- tasks --------------------------------------------------------------------------------
+
+    def _start(self, task: Task) -> None:
+        """Make ``task`` the lifecycle step under way (it replaces whatever was)."""
+        self._task = task
+
+    def _wait_until(self, condition: Callable[[], bool], timeout: float = math.inf) -> Generator[None, None, bool]:
+        start = self.clock()
+        while not condition():
+            if self.clock() - start > timeout:
+                return False
+            yield
+        return True
+
+    def _sleep(self, seconds: float) -> Task:
+        end = self.clock() + seconds
+        while self.clock() < end:
+            yield
+
+    def _command(self, command: int, *params: float) -> Task:
+        """Send a COMMAND_LONG and wait for its ACK; retry with backoff; raise if refused."""
+        timeout = self.timings.command_timeout_s
+        name = COMMAND_NAMES.get(command, f"command {command}")
+        for attempt in range(self.timings.command_retries + 1):
+            self._acks.pop(command, None)
+            sent = self.clock()
+            self._send_command(command, *params)
+            while command not in self._acks or self._acks[command] == mavlink.MAV_RESULT_IN_PROGRESS:
+                if self.clock() - sent > timeout:
+                    break
+                yield
+            result = self._acks.get(command)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                return
+            if result is not None and result != mavlink.MAV_RESULT_IN_PROGRESS:
+                reason = self._recent_statustext(sent)
+                detail = f"{name} {RESULT_NAMES.get(result, result)}" + (f": {reason}" if reason else "")
+                self._events(self.id, "command_refused", detail)
+                raise CommandFailed(detail)
+            timeout *= 2.0  # no answer: resend, waiting longer
+            if attempt < self.timings.command_retries:
+                self._events(self.id, "command_retry", f"{name}: no acknowledgement, retrying")
+        self._events(self.id, "command_timeout", f"{name}: never acknowledged")
+        raise CommandFailed(f"{name}: never acknowledged")
+
+    def _recent_statustext(self, since: float) -> str:
+        texts = [text for t, _, text in self.statustext if t >= since - 0.5]
+        return texts[-1] if texts else ""
+
+    def _set_mode(self, mode: str) -> Task:
+        assert self.autopilot is not None
+        mode_command = self.autopilot.set_mode(mode)
+        yield from self._command(
+            mavlink.MAV_CMD_DO_SET_MODE, mode_command.param1, mode_command.param2, mode_command.param3
+        )
+        yield from self._wait_until(lambda: self.mode == mode, timeout=3.0)
+
+    def _mode_task(self, mode: str, tries: int) -> Task:
+        for _ in range(tries):
+            try:
+                yield from self._set_mode(mode)
+                return
+            except CommandFailed:
+                yield from self._sleep(self.timings.retry_after_s)
+
+    def _until_done(self, step: Callable[[], Task]) -> Task:
+        """Run a lifecycle step until it succeeds: a refusal ("not ready yet") is retried later."""
+        while True:
+            try:
+                yield from step()
+                return
+            except CommandFailed:
+                yield from self._sleep(self.timings.retry_after_s)
+
+    def _request_streams_task(self) -> Task:
+        for message_id, rate in STREAMS.items():
+            hz = self.telemetry_hz if rate is None else rate
+            try:
+                yield from self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), 1e6 / hz)
+            except CommandFailed:
+                # Older firmware: the legacy stream request (no acknowledgement to wait for).
+                self.link.send(
+                    self.link.encoder.request_data_stream_encode(
+                        self.sysid, self.compid, mavlink.MAV_DATA_STREAM_ALL, max(1, round(hz)), 1
+                    )
+                )
+
+    def _takeoff_task(self, altitude: float) -> Task:
+        assert self.autopilot is not None
+        ap = self.autopilot
+        yield from self._wait_until(lambda: self.position_ok)
+        if ap.takeoff_mode is not None:  # ArduPilot: GUIDED first (arming from BRAKE or LAND is refused)
+            yield from self._until_done(lambda: self._set_mode(ap.takeoff_mode))
+        yield from self._until_done(lambda: self._arm())
+        home_amsl = self.alt_amsl - self.rel_alt
+        lat, lon = ap.takeoff_latlon_params()
+        param7 = ap.takeoff_altitude_param(altitude, home_amsl)
+        yield from self._until_done(
+            lambda: self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, lat, lon, param7)
+        )
+        yield from self._wait_until(lambda: self.rel_alt >= altitude - 0.5)
+        yield from self._enter_velocity_mode()
+
+    def _enter_velocity_mode(self) -> Task:
+        assert self.autopilot is not None
+        ap = self.autopilot
+        if ap.setpoints_before_velocity_mode:  # PX4 refuses OFFBOARD without a setpoint stream
+            self._hold_stream = True
+            yield from self._sleep(self.timings.stream_before_offboard_s)
+        yield from self._until_done(lambda: self._set_mode(ap.velocity_mode))
+        self._hold_stream = False
+        self.stage = Stage.FLYING
+
+    def _arm(self) -> Task:
+        yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        yield from self._wait_until(lambda: self.armed, timeout=3.0)
+
+    def _land_task(self) -> Task:
+        assert self.autopilot is not None
+        ap = self.autopilot
+        # Descend under gcs's control, tracking the USV, then let the autopilot finish.
+        while self.rel_alt > self.timings.final_descent_m:
+            if self.clock() - self._setpoint_sent_at > 0.1:  # nobody is steering: straight down
+                self._send_setpoint(np.zeros(2), vz_down=self.timings.descent_speed)
+            yield
+        yield from self._until_done(lambda: self._set_mode(ap.land_mode))
+        yield from self._wait_until(lambda: self.on_ground)
+        self.stage = Stage.GROUND
+
+
+def _step(task: Task | None) -> Task | None:
+    """Resume a task once; None when it has finished."""
+    if task is None:
+        return None
+    try:
+        next(task)
+    except StopIteration:
+        return None
+    return task

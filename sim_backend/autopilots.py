@@ -1,0 +1,626 @@
+"""MAVLink mock vehicles: what ArduCopter, PX4 and an ArduRover boat say and accept.
+
+Each ``SimAutopilot`` is one vehicle's protocol side: its HEARTBEAT with the autopilot's real
+mode encoding, the telemetry streams a GCS asks for, COMMAND_LONG handling with COMMAND_ACK and
+STATUSTEXT, the rules of each autopilot (ArduPilot: GUIDED needs a position, take-off only in
+GUIDED and armed, brake after 3 s without setpoints; PX4: OFFBOARD only once setpoints stream,
+a failsafe to Hold when they stop), and the waits of a fresh start (heartbeat, arming, GPS).
+It moves by setting its row of the shared ``FleetPlant``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.geodesy import LocalFrame
+from sim_backend.physics import Battery, FleetPlant, Law
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+FAILED = mavlink.MAV_RESULT_FAILED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+)
+
+
+@dataclass
+class Readiness:
+    """Seconds after start: first HEARTBEAT, arming allowed, a GPS position (EKF ready)."""
+
+    heartbeat_s: float = 1.0
+    arming_s: float = 20.0
+    gps_s: float = 39.0
+
+
+class SimAutopilot:
+    """One mock vehicle on a shared plant row. Subclasses: the autopilot personalities."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    default_streams: ClassVar[dict[int, float]] = {}  # message id -> interval s, sent unasked
+
+    def __init__(
+        self,
+        sysid: int,
+        row: int,
+        plant: FleetPlant,
+        frame: LocalFrame,
+        battery: Battery,
+        readiness: Readiness,
+        started: float,
+        guided_timeout_s: float = 3.0,
+        brake_s: float = 1.5,
+        offboard_loss_s: float = 1.0,
+    ) -> None:
+        self.sysid = sysid
+        self.row = row
+        self.plant = plant
+        self.frame = frame
+        self.battery = battery
+        self.readiness = readiness
+        self.started = started
+        self.guided_timeout_s = guided_timeout_s
+        self.brake_s = brake_s
+        self.offboard_loss_s = offboard_loss_s
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self.armed = False
+        self.mode = self.initial_mode()
+        self.streams: dict[int, float] = dict(self.default_streams)  # id -> interval s
+        self._next_due: dict[int, float] = {}
+        self.outbox: deque[bytes] = deque()
+        self.last_setpoint = -math.inf
+        self.setpoints: deque[float] = deque(maxlen=8)  # arrival times, for PX4's stream check
+        self.home_amsl = frame.alt
+        self.params: dict[str, float] = self.initial_params()
+
+    # -- what subclasses say -----------------------------------------------------------------
+
+    def initial_mode(self) -> str:
+        return "STABILIZE"
+
+    def initial_params(self) -> dict[str, float]:
+        return {}
+
+    def custom_mode(self) -> int:
+        return 0
+
+    def base_mode(self) -> int:
+        mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        return mode | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        """(MAV_RESULT, STATUSTEXT or '') for a request to enter ``mode``."""
+        return UNSUPPORTED, ""
+
+    def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
+        return UNSUPPORTED, ""
+
+    def tick(self, now: float) -> None:
+        """Mode logic run every physics step (timeouts, end of a climb)."""
+
+    # -- state ---------------------------------------------------------------------------------
+
+    def age(self, now: float) -> float:
+        return now - self.started
+
+    def alive(self, now: float) -> bool:
+        return self.age(now) >= self.readiness.heartbeat_s
+
+    def gps_ok(self, now: float) -> bool:
+        return self.age(now) >= self.readiness.gps_s
+
+    @property
+    def airborne(self) -> bool:
+        return self.plant.law[self.row] != Law.GROUND
+
+    def landed_state(self) -> int:
+        law = self.plant.law[self.row]
+        if law == Law.GROUND:
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        if law == Law.CLIMB:
+            return mavlink.MAV_LANDED_STATE_TAKEOFF
+        if law == Law.DESCEND:
+            return mavlink.MAV_LANDED_STATE_LANDING
+        return mavlink.MAV_LANDED_STATE_IN_AIR
+
+    def set_law(self, law: Law) -> None:
+        self.plant.law[self.row] = law
+        if law is not Law.VELOCITY:
+            self.plant.clear_setpoint(self.row)
+
+    # -- sending -------------------------------------------------------------------------------
+
+    def send(self, message: Any) -> None:
+        buf = message.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.outbox.append(buf)
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        self.send(self.mav.statustext_encode(severity, text[:50].encode()))
+
+    def ack(self, command: int, result: int, to: tuple[int, int]) -> None:
+        self.send(self.mav.command_ack_encode(command, result, 0, 0, to[0], to[1]))
+
+    def heartbeat(self, now: float) -> Any:
+        status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(self.mav_type, self.autopilot, self.base_mode(), self.custom_mode(), status)
+
+    def time_boot_ms(self, now: float) -> int:
+        return int(self.age(now) * 1000) & 0xFFFFFFFF
+
+    def message(self, message_id: int, now: float) -> Any | None:
+        """Build one telemetry message by id (None: not one this vehicle sends)."""
+        p = self.plant
+        x, y, z = p.position[self.row]
+        ve, vn, vu = p.ground_velocity[self.row]
+        ok = self.gps_ok(now)
+        if message_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat(now)
+        if message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            if not ok:  # no EKF origin yet: zeros, as ArduPilot sends
+                return self.mav.global_position_int_encode(self.time_boot_ms(now), 0, 0, 0, 0, 0, 0, 0, 65535)
+            lat, lon, alt = self.frame.to_geodetic(x, y, self.frame.alt + z)
+            heading = int(math.degrees(math.atan2(ve, vn)) % 360 * 100) if math.hypot(ve, vn) > 0.5 else 65535
+            return self.mav.global_position_int_encode(
+                self.time_boot_ms(now),
+                round(float(lat) * 1e7),
+                round(float(lon) * 1e7),
+                round(float(alt) * 1e3),
+                round(z * 1e3),
+                round(vn * 100),
+                round(ve * 100),
+                round(-vu * 100),
+                heading,
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+            lat, lon, alt = self.frame.to_geodetic(x, y, self.frame.alt + z)
+            fix = 3 if ok else 0
+            return self.mav.gps_raw_int_encode(
+                int(self.age(now) * 1e6),
+                fix,
+                round(float(lat) * 1e7) if ok else 0,
+                round(float(lon) * 1e7) if ok else 0,
+                round(float(alt) * 1e3) if ok else 0,
+                80,
+                120,
+                round(math.hypot(ve, vn) * 100),
+                65535,
+                12 if ok else 0,
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return self.mav.extended_sys_state_encode(0, self.landed_state())
+        b = self.battery
+        if message_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            return self.mav.sys_status_encode(
+                0,
+                0,
+                0,
+                100,
+                round(b.voltage * 1000),
+                round(b.current(self.airborne) * 100),
+                round(b.remaining * 100),
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS:
+            consumed_mah = round((b.capacity_wh - b.energy_wh) / b.voltage * 1000)
+            voltages = [round(b.voltage * 1000)] + [65535] * 9  # the whole pack in the first cell
+            return self.mav.battery_status_encode(
+                0,
+                mavlink.MAV_BATTERY_FUNCTION_ALL,
+                mavlink.MAV_BATTERY_TYPE_LIPO,
+                32767,
+                voltages,
+                round(b.current(self.airborne) * 100),
+                consumed_mah,
+                -1,
+                round(b.remaining * 100),
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            lat, lon, alt = self.frame.to_geodetic(0.0, 0.0, self.home_amsl)
+            return self.mav.home_position_encode(
+                round(float(lat) * 1e7),
+                round(float(lon) * 1e7),
+                round(float(alt) * 1e3),
+                0,
+                0,
+                0,
+                [1, 0, 0, 0],
+                0,
+                0,
+                0,
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return self.mav.autopilot_version_encode(
+                CAPABILITIES, 0x01000000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid
+            )
+        if message_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            yaw = math.atan2(ve, vn) if math.hypot(ve, vn) > 0.5 else 0.0
+            return self.mav.attitude_encode(self.time_boot_ms(now), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
+        return None
+
+    def due(self, now: float) -> None:
+        """Queue every stream that is due (and the once-a-second HEARTBEAT)."""
+        if not self.alive(now):
+            return
+        for message_id, interval in self.streams.items():
+            if interval <= 0:
+                continue
+            if now >= self._next_due.get(message_id, 0.0):
+                self._next_due[message_id] = now + interval
+                message = self.message(message_id, now)
+                if message is not None:
+                    self.send(message)
+
+    # -- receiving -----------------------------------------------------------------------------
+
+    def receive(self, m: Any, now: float) -> None:
+        if not self.alive(now):
+            return
+        kind = m.get_type()
+        sender = (m.get_srcSystem(), m.get_srcComponent())
+        if kind == "COMMAND_LONG":
+            self.command(m.command, [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7], sender, now)
+        elif kind == "SET_MODE":  # the legacy message some tools still send
+            name = self.mode_of(m.custom_mode)
+            if name:
+                self.request_mode(name, now)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self.setpoint(m, now)
+        elif kind == "REQUEST_DATA_STREAM":
+            rate = m.req_message_rate if m.start_stop else 0
+            for message_id in (
+                mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+            ):
+                self.streams[message_id] = 1.0 / rate if rate > 0 else 0.0
+        elif kind == "PARAM_REQUEST_LIST":
+            for index, name in enumerate(self.params):
+                self.param_value(name, index)
+        elif kind == "PARAM_REQUEST_READ":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+            name = name.rstrip("\x00")
+            if m.param_index >= 0 and not name:
+                names = list(self.params)
+                if m.param_index < len(names):
+                    self.param_value(names[m.param_index], m.param_index)
+            elif name in self.params:
+                self.param_value(name, list(self.params).index(name))
+        elif kind == "PARAM_SET":
+            name = (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
+            self.params[name] = float(m.param_value)
+            self.param_value(name, list(self.params).index(name))
+
+    def param_value(self, name: str, index: int) -> None:
+        self.send(
+            self.mav.param_value_encode(
+                name.encode(), self.params[name], mavlink.MAV_PARAM_TYPE_REAL32, len(self.params), index
+            )
+        )
+
+    def mode_of(self, custom_mode: int) -> str:
+        return ""
+
+    def setpoint(self, m: Any, now: float) -> None:
+        """A velocity setpoint (NED) for this vehicle, if its mode takes them."""
+        self.last_setpoint = now
+        self.setpoints.append(now)
+        if m.coordinate_frame not in (
+            mavlink.MAV_FRAME_LOCAL_NED,
+            mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+            mavlink.MAV_FRAME_BODY_NED,
+        ):
+            return
+        if self.takes_setpoints():
+            self.plant.command_velocity(self.row, np.array([m.vy, m.vx, -m.vz]), now)
+            if self.plant.law[self.row] == Law.HOLD:
+                self.set_law(Law.VELOCITY)
+
+    def takes_setpoints(self) -> bool:
+        return False
+
+    def request_mode(self, name: str, now: float) -> tuple[int, str]:
+        result, text = self.on_mode(name, now)
+        if text:
+            self.statustext(text)
+        return result, text
+
+    def command(self, command: int, params: list[float], sender: tuple[int, int], now: float) -> None:
+        result = ACCEPTED
+        if command == mavlink.MAV_CMD_DO_SET_MODE:
+            name = self.mode_from_params(params)
+            result = self.request_mode(name, now)[0] if name else UNSUPPORTED
+        elif command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self.arm(params[0] >= 0.5, now, force=abs(params[1] - 21196) < 0.5)
+        elif command == mavlink.MAV_CMD_NAV_TAKEOFF:
+            result, text = self.on_takeoff(params, now)
+            if text:
+                self.statustext(text)
+        elif command == mavlink.MAV_CMD_NAV_LAND:
+            result = self.request_mode("LAND", now)[0]
+        elif command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            message_id, interval_us = int(params[0]), params[1]
+            if interval_us < 0:
+                self.streams[message_id] = 0.0
+            elif interval_us == 0:
+                self.streams[message_id] = self.default_streams.get(message_id, 0.0)
+            else:
+                self.streams[message_id] = interval_us / 1e6
+            self._next_due.pop(message_id, None)
+        elif command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            message = self.message(int(params[0]), now)
+            result = ACCEPTED if message is not None else UNSUPPORTED
+            self.ack(command, result, sender)
+            if message is not None:
+                self.send(message)
+            return
+        elif command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.ack(command, ACCEPTED, sender)
+            self.send(self.message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now))
+            return
+        else:
+            result = UNSUPPORTED
+        self.ack(command, result, sender)
+
+    def mode_from_params(self, params: list[float]) -> str:
+        return ""
+
+    def arm(self, arm: bool, now: float, force: bool = False) -> int:
+        if not arm:
+            if self.airborne and not force:
+                self.statustext("Disarm refused: flying")
+                return DENIED
+            self.armed = False
+            return ACCEPTED
+        if self.armed:
+            return ACCEPTED
+        if not force:
+            reason = self.arming_refusal(now)
+            if reason:
+                self.statustext(reason)
+                return FAILED
+        self.armed = True
+        return ACCEPTED
+
+    def arming_refusal(self, now: float) -> str:
+        if self.age(now) < self.readiness.arming_s:
+            return "PreArm: Waiting for sensors to settle"
+        return ""
+
+    def step(self, now: float, dt: float) -> None:
+        """After the plant moved: touch-downs disarm; the battery drains or charges."""
+        row = self.row
+        if self.plant.touched_down[row]:
+            self.armed = False
+            self.on_touchdown(now)
+        speed = float(np.hypot(*self.plant.velocity[row, :2]))
+        self.battery.step(dt, self.airborne, speed)
+        self.tick(now)
+
+    def on_touchdown(self, now: float) -> None:
+        """The vehicle has just landed (and disarmed)."""
+
+
+class ArduCopterSim(SimAutopilot):
+    """ArduCopter as SITL was seen to behave (MAVLINK.md): GUIDED, BRAKE after the guided timeout."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    # A link nobody has asked anything of carries only these.
+    default_streams: ClassVar[dict[int, float]] = {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    }
+    armable = ("STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD")
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.modes = mavutil.mode_mapping_byname(self.mav_type)
+        self.names = {number: name for name, number in self.modes.items()}
+        super().__init__(*args, **kwargs)
+        self._braking_since: float | None = None
+
+    def initial_params(self) -> dict[str, float]:
+        return {
+            "MAV_SYSID": float(self.sysid),
+            "SYSID_THISMAV": float(self.sysid),
+            "GUID_TIMEOUT": self.guided_timeout_s,
+        }
+
+    def custom_mode(self) -> int:
+        return self.modes[self.mode]
+
+    def base_mode(self) -> int:
+        guided = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED if self.mode == "GUIDED" else 0
+        return super().base_mode() | guided
+
+    def mode_of(self, custom_mode: int) -> str:
+        return self.names.get(custom_mode, "")
+
+    def mode_from_params(self, params: list[float]) -> str:
+        return self.names.get(round(params[1]), "")
+
+    def takes_setpoints(self) -> bool:
+        return self.mode == "GUIDED" and self.airborne and self.plant.law[self.row] != Law.CLIMB
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in self.modes:
+            return UNSUPPORTED, ""
+        if mode in ("GUIDED", "LOITER", "BRAKE", "POSHOLD", "AUTO", "RTL") and not self.gps_ok(now):
+            return FAILED, f"Mode change to {mode} failed: requires position"
+        self.mode = mode
+        if not self.airborne:
+            return ACCEPTED, ""
+        if mode in ("BRAKE", "LOITER", "POSHOLD"):
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        elif mode == "LAND":
+            self.set_law(Law.DESCEND)
+        elif mode == "GUIDED" and self.plant.law[self.row] != Law.CLIMB:
+            self.set_law(Law.HOLD)  # until the first setpoint
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        return ACCEPTED, ""
+
+    def arming_refusal(self, now: float) -> str:
+        if self.mode not in self.armable:
+            return f"Arm: {self.mode} mode not armable"
+        return super().arming_refusal(now)
+
+    def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
+        if self.mode != "GUIDED" or not self.armed:
+            return FAILED, "" if self.armed else "Takeoff: not armed"
+        if self.airborne:
+            return FAILED, "Takeoff: already flying"
+        self.plant.target_altitude[self.row] = params[6]
+        self.set_law(Law.CLIMB)
+        self.last_setpoint = now
+        return ACCEPTED, ""
+
+    def tick(self, now: float) -> None:
+        p, row = self.plant, self.row
+        if p.law[row] == Law.CLIMB and p.position[row, 2] >= p.target_altitude[row] - 0.05:
+            self.set_law(Law.HOLD)
+            self.last_setpoint = now
+        # GUIDED: no setpoint for GUID_TIMEOUT, the last one is kept, then the copter brakes.
+        if self.mode == "GUIDED" and p.law[row] == Law.VELOCITY and now - self.last_setpoint > self.guided_timeout_s:
+            self.set_law(Law.HOLD)
+            p.target_altitude[row] = p.position[row, 2]
+
+
+class Px4Sim(SimAutopilot):
+    """PX4 multicopter: OFFBOARD once setpoints stream, Hold on their loss, take-off in AMSL."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    # PX4's GCS link streams by itself (MAVLINK.md: many messages at high rates); a lighter set.
+    default_streams: ClassVar[dict[int, float]] = {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+        mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.5,
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
+        mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+    }
+
+    def initial_mode(self) -> str:
+        return "LOITER"
+
+    def initial_params(self) -> dict[str, float]:
+        return {"MAV_SYS_ID": float(self.sysid), "MIS_TAKEOFF_ALT": 2.5, "COM_OF_LOSS_T": self.offboard_loss_s}
+
+    def custom_mode(self) -> int:
+        _, main, sub = mavutil.px4_map[self.mode]
+        return (main << 16) | (sub << 24)
+
+    def base_mode(self) -> int:
+        base = mavutil.px4_map[self.mode][0]
+        return base | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+
+    def mode_of(self, custom_mode: int) -> str:
+        return mavutil.interpret_px4_mode(0, custom_mode)
+
+    def mode_from_params(self, params: list[float]) -> str:
+        main, sub = round(params[1]), round(params[2])
+        for name, (_, m, s) in mavutil.px4_map.items():
+            if m == main and (s == sub or m != 4):
+                return name
+        return ""
+
+    def takes_setpoints(self) -> bool:
+        return self.mode == "OFFBOARD" and self.airborne
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in mavutil.px4_map:
+            return UNSUPPORTED, ""
+        if mode == "OFFBOARD":
+            recent = [t for t in self.setpoints if now - t <= 1.0]
+            if len(recent) < 2 or now - self.last_setpoint > 0.5:  # no setpoint stream: refused
+                return DENIED, "Switching to Offboard is currently not available"
+        if mode in ("LOITER", "OFFBOARD", "TAKEOFF", "MISSION") and not self.gps_ok(now):
+            return DENIED, f"Switching to {mode.title()} is currently not available"
+        self.mode = mode
+        if not self.airborne:
+            return ACCEPTED, ""
+        if mode == "LOITER":
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        elif mode == "LAND":
+            self.set_law(Law.DESCEND)
+        elif mode == "OFFBOARD":
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        return ACCEPTED, ""
+
+    def arming_refusal(self, now: float) -> str:
+        if not self.gps_ok(now):
+            return "Arming denied: no valid global position"
+        return super().arming_refusal(now)
+
+    def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
+        if not self.armed:
+            return DENIED, "Takeoff denied: disarmed"
+        altitude = params[6] - self.home_amsl if math.isfinite(params[6]) else self.params["MIS_TAKEOFF_ALT"]
+        self.plant.target_altitude[self.row] = max(altitude, 1.0)
+        self.mode = "TAKEOFF"
+        self.set_law(Law.CLIMB)
+        return ACCEPTED, ""
+
+    def tick(self, now: float) -> None:
+        p, row = self.plant, self.row
+        if p.law[row] == Law.CLIMB and p.position[row, 2] >= p.target_altitude[row] - 0.05:
+            self.mode = "LOITER"
+            self.set_law(Law.HOLD)
+        if self.mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+            self.mode = "LOITER"
+            self.set_law(Law.HOLD)
+            p.target_altitude[row] = p.position[row, 2]
+            self.statustext("Failsafe activated: offboard signal lost", mavlink.MAV_SEVERITY_CRITICAL)
+
+    def on_touchdown(self, now: float) -> None:
+        self.mode = "LOITER"  # PX4 lands, disarms and sits in Hold
+
+
+class ArduBoatSim(ArduCopterSim):
+    """ArduRover's motorboat as the USV: on its mission (AUTO) at a constant velocity."""
+
+    mav_type = mavlink.MAV_TYPE_SURFACE_BOAT
+    armable = ("MANUAL", "HOLD", "GUIDED", "AUTO", "LOITER", "STEERING", "ACRO")
+
+    def initial_mode(self) -> str:
+        return "AUTO"
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in self.modes:
+            return UNSUPPORTED, ""
+        self.mode = mode
+        self.set_law(Law.CRUISE if mode == "AUTO" else Law.GROUND)
+        return ACCEPTED, ""
+
+    def takes_setpoints(self) -> bool:
+        return False
+
+    def tick(self, now: float) -> None:
+        if self.mode == "AUTO" and self.gps_ok(now):
+            self.plant.law[self.row] = Law.CRUISE

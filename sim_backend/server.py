@@ -1,0 +1,254 @@
+"""``gcs sim``: serve every endpoint of a fleet file with MAVLink mock vehicles.
+
+Each endpoint is the other side of what gcs opens: where gcs listens (``udpin:H:P``) the mock
+vehicles send to H:P; where gcs sends (``udpout:H:P``) they listen on H:P; where gcs connects
+(``tcp:H:P``) they accept. Vehicles that share an endpoint share its socket, as PX4 instances
+share a GCS port, and are told apart by system id. One process hosts them all: sockets through
+a selector, the plant integrated for all vehicles at once, telemetry sent when it is due.
+"""
+
+from __future__ import annotations
+
+import math
+import selectors
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.config import FleetConfig
+from gcs.geodesy import LocalFrame
+from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness, SimAutopilot
+from sim_backend.disturbance import RotatingWind
+from sim_backend.physics import Battery, FleetPlant, Law
+
+
+@dataclass
+class Endpoint:
+    """The mock side of one fleet-file endpoint."""
+
+    url: str
+    sock: socket.socket
+    peer: tuple[str, int] | None  # where to send (None: to whoever last wrote to us)
+    listener: socket.socket | None = None  # TCP: the listening socket until gcs connects
+    parser: Any = field(default_factory=lambda: _parser())
+    vehicles: dict[int, SimAutopilot] = field(default_factory=dict)
+    tcp: bool = False
+    received: int = 0
+    sent: int = 0
+
+    def write(self, data: bytes) -> None:
+        try:
+            if self.tcp:
+                self.sock.sendall(data)
+            elif self.peer is not None:
+                self.sock.sendto(data, self.peer)
+            self.sent += 1
+        except OSError:
+            pass  # nobody listening (yet): telemetry is simply lost, as over a radio
+
+
+def _parser() -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    return host or "127.0.0.1", int(port)
+
+
+def open_endpoint(url: str) -> Endpoint:
+    """The mock side of a gcs connection string."""
+    scheme, _, rest = url.partition(":")
+    if scheme in ("udpin", "udp"):  # gcs listens: send to it from an ephemeral port
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1" if _host_port(rest)[0] in ("127.0.0.1", "localhost", "0.0.0.0") else "", 0))
+        sock.setblocking(False)
+        host, port = _host_port(rest)
+        return Endpoint(url, sock, ("127.0.0.1" if host in ("0.0.0.0", "") else host, port))
+    if scheme == "udpout":  # gcs sends to us: listen there, answer whoever wrote
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(_host_port(rest))
+        sock.setblocking(False)
+        return Endpoint(url, sock, None)
+    if scheme in ("tcp", "tcpout"):  # gcs connects: accept
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        listener.bind(_host_port(rest))
+        listener.listen(1)
+        listener.setblocking(False)
+        return Endpoint(url, listener, None, listener=listener, tcp=True)
+    raise ValueError(f"{url!r}: the mock vehicles serve udpin:, udpout: and tcp: endpoints")
+
+
+class SimFleet:
+    """Every mock vehicle of a fleet file, their sockets, and the loop that runs them."""
+
+    def __init__(self, config: FleetConfig, fast: bool = False, clock: Callable[[], float] = time.monotonic) -> None:
+        sim = config.sim
+        self.clock = clock
+        self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
+        fast = fast or sim.fast
+        readiness = Readiness(
+            heartbeat_s=min(sim.heartbeat_after_s, 0.2) if fast else sim.heartbeat_after_s,
+            arming_s=min(sim.arming_after_s, 0.5) if fast else sim.arming_after_s,
+            gps_s=min(sim.gps_after_s, 1.0) if fast else sim.gps_after_s,
+        )
+        starts = []
+        for index, uav in enumerate(config.uavs):
+            x, y = uav.start if uav.start is not None else (5.0 * index, 0.0)
+            starts.append([x, y, 0.0])
+        has_boat = bool(config.usv.endpoint)
+        if has_boat:
+            starts.append([*config.usv.start, 0.0])
+        self.plant = FleetPlant(
+            np.array(starts, dtype=float).reshape(-1, 3),
+            wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
+            tau_s=sim.velocity_tau_s,
+            dead_time_s=sim.dead_time_s,
+            max_speed=sim.max_speed,
+            climb_rate=sim.climb_rate,
+            descent_rate=sim.descent_rate,
+        )
+        self.physics_dt = 1.0 / sim.physics_hz
+        self.endpoints: dict[str, Endpoint] = {}
+        self.vehicles: list[SimAutopilot] = []
+        started = clock()
+        for index, uav in enumerate(config.uavs):
+            if not uav.endpoint:
+                continue
+            kind = Px4Sim if config.uav_autopilot(index) == "px4" else ArduCopterSim
+            vehicle = kind(
+                config.uav_sysid(index),
+                index,
+                self.plant,
+                self.frame,
+                Battery(sim.battery_wh, sim.hover_w, sim.charge_w),
+                readiness,
+                started,
+                guided_timeout_s=sim.guided_timeout_s,
+                brake_s=sim.brake_s,
+                offboard_loss_s=sim.offboard_loss_s,
+            )
+            self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
+            self.vehicles.append(vehicle)
+        self.boat: SimAutopilot | None = None
+        if has_boat:
+            row = len(config.uavs)
+            self.plant.cruise[row, :2] = config.usv.velocity
+            self.boat = ArduBoatSim(
+                config.usv.sysid, row, self.plant, self.frame, Battery(1000.0, 50.0, 0.0), readiness, started
+            )
+            self._endpoint(config.usv.endpoint).vehicles[self.boat.sysid] = self.boat
+            self.vehicles.append(self.boat)
+        self.selector = selectors.DefaultSelector()
+        for endpoint in self.endpoints.values():
+            self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
+        self.t_sim = started
+        self.steps = 0
+
+    def _endpoint(self, url: str) -> Endpoint:
+        if url not in self.endpoints:
+            self.endpoints[url] = open_endpoint(url)
+        return self.endpoints[url]
+
+    def _receive(self, endpoint: Endpoint, now: float) -> None:
+        if endpoint.listener is not None and endpoint.sock is endpoint.listener:
+            try:
+                conn, _ = endpoint.listener.accept()
+            except BlockingIOError:
+                return
+            conn.setblocking(False)
+            self.selector.unregister(endpoint.listener)
+            endpoint.sock = conn
+            self.selector.register(conn, selectors.EVENT_READ, endpoint)
+            return
+        try:
+            if endpoint.tcp:
+                data = endpoint.sock.recv(65536)
+                if not data:  # gcs went away: wait for it to connect again
+                    self.selector.unregister(endpoint.sock)
+                    endpoint.sock.close()
+                    endpoint.sock = endpoint.listener
+                    self.selector.register(endpoint.listener, selectors.EVENT_READ, endpoint)
+                    return
+            else:
+                data, peer = endpoint.sock.recvfrom(65536)
+                if endpoint.peer is None or endpoint.url.startswith("udpout"):
+                    endpoint.peer = peer
+        except (BlockingIOError, ConnectionRefusedError, ConnectionResetError):
+            return
+        for message in endpoint.parser.parse_buffer(data) or []:
+            if message.get_type() == "BAD_DATA":
+                continue
+            endpoint.received += 1
+            target = getattr(message, "target_system", 0)
+            for sysid, vehicle in endpoint.vehicles.items():
+                if target in (0, sysid):
+                    vehicle.receive(message, now)
+
+    def run_once(self, now: float) -> float:
+        """Receive, integrate the plant up to now, send what is due; the time to wait next."""
+        next_step = self.t_sim + self.physics_dt
+        timeout = max(0.0, min(next_step - now, 0.02))
+        for key, _ in self.selector.select(timeout=timeout):
+            self._receive(key.data, self.clock())
+        now = self.clock()
+        while self.t_sim + self.physics_dt <= now:
+            self.t_sim += self.physics_dt
+            self.plant.step(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
+            for vehicle in self.vehicles:
+                vehicle.step(self.t_sim, self.physics_dt)
+            self.steps += 1
+        for vehicle in self.vehicles:
+            vehicle.due(now)
+        for endpoint in self.endpoints.values():
+            for vehicle in endpoint.vehicles.values():
+                while vehicle.outbox:
+                    endpoint.write(vehicle.outbox.popleft())
+        return max(0.0, self.t_sim + self.physics_dt - self.clock())
+
+    @property
+    def _t0(self) -> float:
+        return self.vehicles[0].started if self.vehicles else 0.0
+
+    def run(self, stop: Callable[[], bool], until: float = math.inf) -> None:
+        while not stop() and self.clock() < until:
+            self.run_once(self.clock())
+
+    def close(self) -> None:
+        for endpoint in self.endpoints.values():
+            endpoint.sock.close()
+            if endpoint.listener is not None and endpoint.listener is not endpoint.sock:
+                endpoint.listener.close()
+        self.selector.close()
+
+    def describe(self) -> list[str]:
+        lines = []
+        for url, endpoint in self.endpoints.items():
+            who = ", ".join(
+                f"sysid {v.sysid} ({type(v).__name__.removesuffix('Sim')})" for v in endpoint.vehicles.values()
+            )
+            lines.append(f"{url}: {who}")
+        return lines
+
+
+def serve(config: FleetConfig, fast: bool, stop: Callable[[], bool], report: Callable[[str], None]) -> None:
+    """Run the mock vehicles of ``config`` until ``stop()`` says so (``gcs sim``)."""
+    fleet = SimFleet(config, fast=fast)
+    for line in fleet.describe():
+        report(line)
+    try:
+        fleet.run(stop)
+    finally:
+        fleet.close()
+
+
+__all__ = ["Endpoint", "Law", "SimFleet", "open_endpoint", "serve"]
