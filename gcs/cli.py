@@ -79,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     scenario.add_argument("--repeat", type=int, default=3, help="runs to time (the median is reported)")
     scenario.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     scenario.add_argument("--json", type=Path, help="write the results here as JSON")
+    mav = bench_sub.add_parser("mavlink", help="how many MAVLink mock vehicles one gcs serves in time")
+    mav.add_argument("--vehicles", default="25,50,100,150,200,250", help="fleet sizes to try (comma separated)")
+    mav.add_argument("--rate", type=_positive_float, default=20.0, help="control and telemetry rate, Hz")
+    mav.add_argument("--duration", type=_positive_float, default=20.0, help="seconds flown per size")
+    mav.add_argument("--per-endpoint", type=int, default=25, help="vehicles sharing each UDP endpoint")
+    mav.add_argument("--json", type=Path, help="write the results here as JSON")
     return parser
 
 
@@ -152,11 +158,15 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from gcs.bench import bench_run
+    from gcs.bench import bench_mavlink, bench_run
 
     if args.bench == "run":
         return bench_run(args.fleet, args.repeat, args.overrides, args.json)
-    raise AssertionError(args.bench)
+    try:
+        counts = [int(v) for v in args.vehicles.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError("--vehicles", None, f"expected sizes like 25,50,100, got {args.vehicles!r}") from None
+    return bench_mavlink(counts, args.rate, args.duration, max(1, args.per_endpoint), args.json)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -79,6 +79,7 @@ class UsvConfig(Strict):
 class BasisConfig(Strict):
     n: PositiveInt = Field(default=5, description="number of Fourier functions (1, cos wt, sin wt, ...)")
     period: PositiveFloat = Field(default=2.0, description="period of the base frequency, s")
+    amplitude: PositiveFloat = Field(default=1.0, description="scale of every basis function (the paper: 1)")
 
 
 class ControllerConfig(Strict):
@@ -149,6 +150,9 @@ class MavlinkConfig(Strict):
     command_timeout_s: PositiveFloat = Field(default=1.0, description="wait for a COMMAND_ACK, then resend")
     command_retries: int = Field(default=3, ge=0, description="resends of an unacknowledged command")
     ready_timeout_s: PositiveFloat = Field(default=180.0, description="give up if the fleet is not airborne by then")
+    stream_before_offboard_s: NonNegativeFloat = Field(
+        default=1.0, description="PX4: stream setpoints this long before asking for OFFBOARD"
+    )
 
 
 class SimConfig(Strict):

@@ -69,6 +69,7 @@ class TickRecord:
     events: list[Event] = field(default_factory=list)
     cvt_s: float = 0.0  # wall time of the coverage step
     tick_s: float = 0.0  # wall time of the whole tick (telemetry to setpoints)
+    started: float = 0.0  # when the tick began (time.perf_counter): successive ones give the period
 
 
 class FleetManager:
@@ -188,9 +189,13 @@ class FleetManager:
                 cell_a, cell_b, cell_owner = tess.edge_a, tess.edge_b, cover_rows[tess.edge_owner]
             cost = result.locational_cost()
         to_usv = returning | landing
+        feedforward = np.zeros((n, 2))
         if to_usv.any():
+            before = self.waypoint[to_usv].copy()
             self._fly_waypoints(to_usv, usv, self.config.transit.speed * dt)
             target[to_usv] = self.waypoint[to_usv]
+            # The waypoint's own velocity is known: fed forward, the UAV follows it without lag.
+            feedforward[to_usv] = (self.waypoint[to_usv] - before) / dt
 
         command = np.zeros((n, 2))
         controlled = (covering | to_usv).nonzero()[0]
@@ -199,7 +204,7 @@ class FleetManager:
         if controlled.size:
             e = positions[controlled] - target[controlled]
             command[controlled] = self.controller.step(
-                t, dt, ids, e, c_dot, mass[controlled], self.max_speed[controlled]
+                t, dt, ids, e, c_dot, mass[controlled], self.max_speed[controlled], feedforward=feedforward[controlled]
             )
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])
@@ -227,6 +232,7 @@ class FleetManager:
             events=events,
             cvt_s=cvt_s,
             tick_s=time.perf_counter() - started,
+            started=started,
         )
 
     def _fly_waypoints(self, returning: NDArray[np.bool_], usv: NDArray[np.float64], step: float) -> None:

@@ -97,7 +97,9 @@ def run_fleet(
         seed=config.run.seed,
     )
     c = config.controller
-    controller = make_controller(c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain)
+    controller = make_controller(
+        c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain, basis_amplitude=c.basis.amplitude
+    )
     fleet = FleetManager(config, backend, controller, ScheduleScheduler(config.battery.schedule), region)
     rrd = options.rrd or default_rrd_path(config, options.mock)
     ids = [u.id for u in config.uavs]

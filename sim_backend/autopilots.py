@@ -86,6 +86,8 @@ class SimAutopilot:
         self.setpoints: deque[float] = deque(maxlen=8)  # arrival times, for PX4's stream check
         self.home_amsl = frame.alt
         self.params: dict[str, float] = self.initial_params()
+        self.silent_until = -math.inf  # a radio outage: nothing in, nothing out until then
+        self.mode_log: list[tuple[float, str]] = [(started, self.mode)]
 
     # -- what subclasses say -----------------------------------------------------------------
 
@@ -118,7 +120,8 @@ class SimAutopilot:
         return now - self.started
 
     def alive(self, now: float) -> bool:
-        return self.age(now) >= self.readiness.heartbeat_s
+        """Booted, and its radio link up."""
+        return self.age(now) >= self.readiness.heartbeat_s and now >= self.silent_until
 
     def gps_ok(self, now: float) -> bool:
         return self.age(now) >= self.readiness.gps_s
@@ -173,7 +176,7 @@ class SimAutopilot:
         if message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             if not ok:  # no EKF origin yet: zeros, as ArduPilot sends
                 return self.mav.global_position_int_encode(self.time_boot_ms(now), 0, 0, 0, 0, 0, 0, 0, 65535)
-            lat, lon, alt = self.frame.to_geodetic(x, y, self.frame.alt + z)
+            lat, lon, alt = self.frame.to_geodetic(x, y, z)
             heading = int(math.degrees(math.atan2(ve, vn)) % 360 * 100) if math.hypot(ve, vn) > 0.5 else 65535
             return self.mav.global_position_int_encode(
                 self.time_boot_ms(now),
@@ -187,7 +190,7 @@ class SimAutopilot:
                 heading,
             )
         if message_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
-            lat, lon, alt = self.frame.to_geodetic(x, y, self.frame.alt + z)
+            lat, lon, alt = self.frame.to_geodetic(x, y, z)
             fix = 3 if ok else 0
             return self.mav.gps_raw_int_encode(
                 int(self.age(now) * 1e6),
@@ -235,7 +238,7 @@ class SimAutopilot:
                 round(b.remaining * 100),
             )
         if message_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            lat, lon, alt = self.frame.to_geodetic(0.0, 0.0, self.home_amsl)
+            lat, lon, alt = self.frame.to_geodetic(0.0, 0.0, self.home_amsl - self.frame.alt)
             return self.mav.home_position_encode(
                 round(float(lat) * 1e7),
                 round(float(lon) * 1e7),
@@ -344,6 +347,8 @@ class SimAutopilot:
         result, text = self.on_mode(name, now)
         if text:
             self.statustext(text)
+        if result == ACCEPTED:
+            self.mode_log.append((now, self.mode))
         return result, text
 
     def command(self, command: int, params: list[float], sender: tuple[int, int], now: float) -> None:
@@ -554,10 +559,9 @@ class Px4Sim(SimAutopilot):
     def on_mode(self, mode: str, now: float) -> tuple[int, str]:
         if mode not in mavutil.px4_map:
             return UNSUPPORTED, ""
-        if mode == "OFFBOARD":
-            recent = [t for t in self.setpoints if now - t <= 1.0]
-            if len(recent) < 2 or now - self.last_setpoint > 0.5:  # no setpoint stream: refused
-                return DENIED, "Switching to Offboard is currently not available"
+        if mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+            # No offboard signal (no setpoint within COM_OF_LOSS_T): PX4 refuses the switch.
+            return DENIED, "Switching to Offboard is currently not available"
         if mode in ("LOITER", "OFFBOARD", "TAKEOFF", "MISSION") and not self.gps_ok(now):
             return DENIED, f"Switching to {mode.title()} is currently not available"
         self.mode = mode

@@ -194,26 +194,32 @@ class SimFleet:
                 if target in (0, sysid):
                     vehicle.receive(message, now)
 
-    def run_once(self, now: float) -> float:
-        """Receive, integrate the plant up to now, send what is due; the time to wait next."""
+    def run_once(self, now: float) -> None:
+        """Receive until the next physics step is due; then integrate and send what is due."""
         next_step = self.t_sim + self.physics_dt
-        timeout = max(0.0, min(next_step - now, 0.02))
-        for key, _ in self.selector.select(timeout=timeout):
-            self._receive(key.data, self.clock())
+        while True:
+            timeout = next_step - self.clock()
+            if timeout <= 0:
+                break
+            for key, _ in self.selector.select(timeout=timeout):
+                self._receive(key.data, self.clock())
         now = self.clock()
+        steps = 0
         while self.t_sim + self.physics_dt <= now:
             self.t_sim += self.physics_dt
             self.plant.step(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
             for vehicle in self.vehicles:
                 vehicle.step(self.t_sim, self.physics_dt)
             self.steps += 1
+            steps += 1
+            if steps > 10:  # fell far behind (a stall): skip ahead rather than race to catch up
+                self.t_sim = now
         for vehicle in self.vehicles:
             vehicle.due(now)
         for endpoint in self.endpoints.values():
             for vehicle in endpoint.vehicles.values():
                 while vehicle.outbox:
                     endpoint.write(vehicle.outbox.popleft())
-        return max(0.0, self.t_sim + self.physics_dt - self.clock())
 
     @property
     def _t0(self) -> float:
@@ -222,6 +228,16 @@ class SimFleet:
     def run(self, stop: Callable[[], bool], until: float = math.inf) -> None:
         while not stop() and self.clock() < until:
             self.run_once(self.clock())
+
+    def silence(self, sysid: int, seconds: float) -> None:
+        """A radio outage of one vehicle: it sends and hears nothing for ``seconds``."""
+        for vehicle in self.vehicles:
+            if vehicle.sysid == sysid:
+                vehicle.silent_until = self.clock() + seconds
+                vehicle.outbox.clear()
+
+    def vehicle(self, sysid: int) -> SimAutopilot:
+        return next(v for v in self.vehicles if v.sysid == sysid and v is not self.boat)
 
     def close(self) -> None:
         for endpoint in self.endpoints.values():

@@ -25,8 +25,13 @@ class Controller(Protocol):
         c_dot: NDArray[np.float64],
         mass: NDArray[np.float64],
         max_speed: NDArray[np.float64],
+        feedforward: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        """Velocity commands (m, 2) at time t for UAVs ``ids`` with errors e = p - c."""
+        """Velocity commands (m, 2) at time t for UAVs ``ids`` with errors e = p - c.
+
+        ``feedforward`` (m, 2), if given, is the known velocity of a target that does not depend
+        on the UAVs (a transit waypoint); it is added to the command.
+        """
         ...
 
     def release(self, uav: str) -> None:
@@ -37,9 +42,11 @@ class Controller(Protocol):
 CONTROLLER_KINDS = ("fatii", "proportional")
 
 
-def make_controller(kind: str, k: float, basis_n: int, basis_period: float, mass_gain: bool = True) -> Controller:
+def make_controller(
+    kind: str, k: float, basis_n: int, basis_period: float, mass_gain: bool = True, basis_amplitude: float = 1.0
+) -> Controller:
     if kind == "fatii":
-        return FatiiController(k, FourierBasis(basis_n, basis_period), mass_gain=mass_gain)
+        return FatiiController(k, FourierBasis(basis_n, basis_period, basis_amplitude), mass_gain=mass_gain)
     if kind == "proportional":
         return ProportionalController(k)
     raise ValueError(f"unknown controller kind {kind!r}; known: {', '.join(CONTROLLER_KINDS)}")

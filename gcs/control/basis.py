@@ -10,7 +10,11 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class FourierBasis:
-    """psi(t) = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...], n functions, w = 2 pi / period.
+    """psi(t) = a [1, cos wt, sin wt, cos 2wt, sin 2wt, ...], n functions, w = 2 pi / period.
+
+    The amplitude a is 1 in the paper. Any basis spans the same disturbances, but beta = e psi
+    adds a gain a^2 sum_j psi_j^2 on top of k (3 a^2 for N = 5): against a velocity loop that
+    lags, a smaller a keeps that extra gain from overdriving it (docs/sitl.md).
 
     The paper's case uses n = 5 and a base period of 2 s (w = pi), which holds the
     disturbance of eq. (16) exactly.
@@ -18,6 +22,7 @@ class FourierBasis:
 
     n: int
     period: float
+    amplitude: float = 1.0  # every function scaled by this (the paper's basis: 1)
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -36,9 +41,9 @@ class FourierBasis:
     def psi(self, t: float) -> NDArray[np.float64]:
         """psi_j(t), j = 1..n, as an (n,) array (psi_1 = cos(0) = 1)."""
         phase = self._w * t
-        return np.where(self._is_cos, np.cos(phase), np.sin(phase))
+        return self.amplitude * np.where(self._is_cos, np.cos(phase), np.sin(phase))
 
     def psi_dot(self, t: float) -> NDArray[np.float64]:
         """d psi_j / dt at t, as an (n,) array."""
         phase = self._w * t
-        return self._w * np.where(self._is_cos, -np.sin(phase), np.cos(phase))
+        return (self.amplitude * self._w) * np.where(self._is_cos, -np.sin(phase), np.cos(phase))

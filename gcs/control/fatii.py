@@ -102,10 +102,18 @@ class FatiiController:
         c_dot: NDArray[np.float64],
         mass: NDArray[np.float64],
         max_speed: NDArray[np.float64],
+        feedforward: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        """Commands (m, 2) for UAVs ``ids`` at time t, capped at ``max_speed`` (inf: no cap)."""
+        """Commands (m, 2) for UAVs ``ids`` at time t, capped at ``max_speed`` (inf: no cap).
+
+        ``feedforward``: a velocity added to the command (the known motion of a reference that
+        does not depend on the UAV, like a transit waypoint's). Since it cancels that much of
+        c_dot in eq. (6), it is taken out of the c_dot that eq. (11) integrates.
+        """
         if len(ids) == 0:
             return np.zeros((0, 2))
+        if feedforward is not None:
+            c_dot = c_dot - feedforward
         slots = self._slots(ids)
         psi, psi_dot = self.basis.psi(t), self.basis.psi_dot(t)
         k_i = fatii_gain(self.k, mass) if self.mass_gain else np.full(len(ids), self.k)
@@ -116,6 +124,8 @@ class FatiiController:
         d_hat += dt * c_dot[:, None, :] * psi[None, :, None]
 
         u = fatii_command(e, d_hat, psi, k_i)
+        if feedforward is not None:
+            u = u + feedforward
         u_sent = saturate(u, max_speed)
         rate = fatii_adaptation(e, np.zeros_like(c_dot), psi, psi_dot, k_i)
         rate += (u - u_sent)[:, None, :] * psi[None, :, None]

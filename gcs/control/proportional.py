@@ -32,8 +32,10 @@ class ProportionalController:
         c_dot: NDArray[np.float64],
         mass: NDArray[np.float64],
         max_speed: NDArray[np.float64],
+        feedforward: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        return saturate(proportional_command(e, self.k), max_speed)
+        u = proportional_command(e, self.k)
+        return saturate(u if feedforward is None else u + feedforward, max_speed)
 
     def release(self, uav: str) -> None:
         """Nothing to keep: the law has no state."""

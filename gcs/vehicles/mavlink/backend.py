@@ -41,6 +41,7 @@ class MavlinkBackend(Backend):
             command_timeout_s=m.command_timeout_s,
             command_retries=m.command_retries,
             link_timeout_s=m.link_timeout_s,
+            stream_before_offboard_s=m.stream_before_offboard_s,
         )
         self._pending_events: list[tuple[str, str, str]] = []
         self.links: dict[str, Link] = {}

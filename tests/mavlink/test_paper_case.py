@@ -1,0 +1,81 @@
+"""The paper's case over MAVLink: `gcs sim` and `gcs run` as two processes, on free ports.
+
+The MAVLink path must add no error of its own: FATII's settled rms over MAVLink is at most
+twice the in-process mock's on fleet.yaml, and at most half of proportional's on the same file.
+Both controllers fly at once (two pairs of processes), so the test takes one mission's time.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import signal
+
+import yaml
+
+from gcs.config import load_fleet
+from gcs.runner import RunOptions, run_fleet
+
+from .env import ROOT, finish, free_port, gcs
+
+MISSION_S = 100.0
+
+
+def endpoint_overrides() -> list[str]:
+    """The example's endpoints moved to free ports, the sharing kept."""
+    data = yaml.safe_load((ROOT / "examples" / "fleet-mavlink.yaml").read_text())
+    moved: dict[str, str] = {}
+    overrides = []
+    for index, uav in enumerate(data["uavs"]):
+        url = uav["endpoint"]
+        if url not in moved:
+            scheme = url.split(":")[0]
+            moved[url] = f"{scheme}:127.0.0.1:{free_port()}"
+        overrides += ["--set", f"uavs.{index}.endpoint={moved[url]}"]
+    assert len(moved) < len(data["uavs"])  # some UAVs share an endpoint
+    return overrides
+
+
+def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
+    example = str(ROOT / "examples" / "fleet-mavlink.yaml")
+    pairs = {}
+    for kind in ("fatii", "proportional"):
+        moved = endpoint_overrides()
+        sim = gcs("sim", "--fleet", example, *moved)
+        run = gcs(
+            "run",
+            "--fleet",
+            example,
+            *moved,
+            "--set",
+            f"controller.kind={kind}",
+            "--quiet",
+            "--summary",
+            str(tmp_path / f"{kind}.json"),
+            "--rrd",
+            str(tmp_path / f"{kind}.rrd"),
+        )
+        pairs[kind] = (sim, run)
+    try:
+        for kind, (_, run) in pairs.items():
+            code, _, err = finish(run, timeout=MISSION_S + 120)
+            assert code == 0, (kind, err[-3000:])
+    finally:
+        for sim, _ in pairs.values():
+            sim.send_signal(signal.SIGINT)
+            finish(sim, timeout=30)
+
+    over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in pairs}
+    in_process, _ = run_fleet(
+        load_fleet(ROOT / "fleet.yaml"), RunOptions(mock=True, rrd=tmp_path / "mock.rrd", quiet=True), out=io.StringIO()
+    )
+
+    fatii = over_mavlink["fatii"]
+    assert fatii["mode"] == "mavlink" and fatii["sim_time_s"] == MISSION_S
+    for summary in over_mavlink.values():
+        assert not [e for e in summary["events"] if e["kind"] == "lost"]
+        assert summary["covering"]["min"] == 6 and summary["covering"]["max"] == 8
+        assert [e["kind"] for e in summary["events"] if e["kind"] == "rejoin"] == ["rejoin", "rejoin"]
+    rms = fatii["tracking_error_m"]["settled_rms"]
+    assert rms <= 2.0 * in_process["tracking_error_m"]["settled_rms"]
+    assert rms <= 0.5 * over_mavlink["proportional"]["tracking_error_m"]["settled_rms"]
