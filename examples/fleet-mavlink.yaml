@@ -9,7 +9,7 @@
 #
 # Rates: k = 40 closes the loop in 25 ms, so the loop runs at 100 Hz and asks for positions at
 # 100 Hz: a tick then sees a position at most 10 ms old and acts on it within 10 ms, a delay
-# k tau of about 0.4 rad, where 50 Hz would give 0.8 and visibly worse tracking.
+# k T of about 0.4 rad, where 50 Hz would give 0.8 and visibly worse tracking.
 #
 # What follows is fleet.yaml's case (its own comments kept).
 #

@@ -132,3 +132,13 @@ def test_bad_input_has_no_traceback_from_the_installed_command(tmp_path):
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "YAML syntax error" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "example", sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.yaml")), ids=lambda p: p.name
+)
+def test_every_example_fleet_file_is_valid(example):
+    config = load_fleet(example)
+    assert all(u.endpoint for u in config.uavs)  # they are all MAVLink fleets
+    sysids = [(u.endpoint, config.uav_sysid(i)) for i, u in enumerate(config.uavs)]
+    assert len(set(sysids)) == len(sysids)

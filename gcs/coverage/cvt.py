@@ -28,6 +28,7 @@ from shapely.geometry.base import BaseGeometry
 
 from gcs.coverage.density import Gaussian
 from gcs.coverage.integrals import standard_moments
+from gcs.coverage.region import polygonal_part
 from gcs.coverage.voronoi import Tessellation, nearest_site, tessellate
 
 _EMPTY = shapely.Polygon()
@@ -111,6 +112,7 @@ def polygon_cells(points: NDArray[np.float64], region: BaseGeometry) -> NDArray[
 
     In input order; coincident points after the first of their group get an empty cell.
     """
+    region = polygonal_part(region)  # GEOS's overlay misbehaves on degenerate slivers
     n = points.shape[0]
     first = _duplicate_groups(points) if n else None
     if first is not None:

@@ -13,13 +13,17 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
+# A piece of a repaired polygon smaller than this share of the whole is a sliver left where two
+# edges crossed: it carries no area worth covering, and GEOS's overlay misbehaves on it.
+SLIVER_SHARE = 1e-9
+
 
 def polygonal_part(geometry: BaseGeometry) -> BaseGeometry:
-    """The polygons of a geometry (dropping lines and points), as one Polygon or MultiPolygon."""
-    parts = shapely.get_parts(geometry)
-    polygons = parts[
-        np.isin(shapely.get_type_id(parts), [shapely.GeometryType.POLYGON, shapely.GeometryType.MULTIPOLYGON])
-    ]
+    """The polygons of a geometry (dropping lines, points and slivers), as one geometry."""
+    parts = shapely.get_parts(shapely.get_parts(geometry))  # collections, then multipolygons
+    polygons = parts[shapely.get_type_id(parts) == shapely.GeometryType.POLYGON]
+    areas = shapely.area(polygons)
+    polygons = polygons[areas > SLIVER_SHARE * areas.sum()] if polygons.size else polygons
     if polygons.size == 0:
         return shapely.Polygon()
     if polygons.size == 1:

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from gcs.coverage.cvt import cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.integrals import standard_moments
+from gcs.coverage.region import repair
 from gcs.coverage.voronoi import region_rings
 
 FLOOD = shapely.Polygon(
@@ -142,7 +143,7 @@ def test_locational_cost_is_zero_only_at_the_centroids_and_grows_away():
 
 polygons = st.lists(
     st.tuples(st.floats(0, 400, allow_nan=False), st.floats(0, 400, allow_nan=False)), min_size=3, max_size=12
-).map(lambda pts: shapely.make_valid(shapely.Polygon(pts)))
+).map(lambda pts: repair(shapely.Polygon(pts))[0])  # what the moving flood goes through
 
 
 @settings(max_examples=60, deadline=None)
@@ -173,3 +174,16 @@ def test_the_public_api_is_the_contracts():
     # Symmetric about the diagonal: equal masses, mirrored centroids.
     assert result.mass[0] == pytest.approx(result.mass[1], rel=1e-12)
     np.testing.assert_allclose(result.centroid[0] + result.centroid[1], [300.0, 300.0], atol=1e-9)
+
+
+def test_a_sliver_left_by_a_repair_does_not_break_the_cells():
+    # Found by hypothesis: make_valid leaves a sliver of area 3e-93 beside the real pieces,
+    # and GEOS's overlay then returned cells covering twice the region. repair() drops it.
+    bow = shapely.Polygon([(0.0, 1.401298464324817e-45), (1.0, 101.0), (0.0, 0.0), (1.0, 77.0), (301.0, 0.0)])
+    region, repaired = repair(bow)
+    assert repaired and region.area == pytest.approx(11588.5)
+    pts = np.random.default_rng(1).uniform(-20, 420, (28, 2))
+    for area_of in (shapely.make_valid(bow), region):  # raw make_valid output, and repaired
+        result = cvt(pts, area_of, Gaussian((200, 200), (60, 40)))
+        assert shapely.area(result.cells).sum() == pytest.approx(11588.5, rel=1e-9)
+        assert segment_areas(result).sum() == pytest.approx(11588.5, rel=1e-9)

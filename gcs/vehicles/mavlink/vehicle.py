@@ -252,8 +252,9 @@ class MavlinkVehicle(Vehicle):
     # -- sending ------------------------------------------------------------------------------
 
     def _altitude_hold_vz(self) -> float:
-        error = self.rel_alt - self.target_altitude
-        return float(np.clip(self.timings.altitude_gain * error, -2.0, 2.0))  # down positive
+        """Vertical speed (down positive) back to the target altitude, at most 2 m/s."""
+        vz = self.timings.altitude_gain * (self.rel_alt - self.target_altitude)
+        return min(2.0, max(-2.0, vz))  # plain floats: this runs for every setpoint
 
     def _send_setpoint(self, velocity_enu: NDArray[np.float64], vz_down: float) -> None:
         assert self.autopilot is not None

@@ -1,0 +1,68 @@
+# Four PX4 SITL instances (Gazebo), flown by gcs (docs/sitl.md):
+#   for i in 0 1 2 3; do PX4_SYS_AUTOSTART=4001 PX4_SIM_MODEL=gz_x500 \
+#       PX4_GZ_MODEL_POSE="0,$((3 * i))" ./build/px4_sitl_default/bin/px4 -i $i & done
+#   gcs run --fleet examples/fleet-px4-sitl.yaml
+#
+# Every instance sends its GCS link to UDP 14550 (one port for all: gcs tells them apart by
+# system id, instance i being i + 1); the API link of instance i goes to 14540 + i (MAVSDK's).
+# The origin is PX4's default home (Zurich). The `start` keys are for --mock only.
+
+region:
+  polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
+            [200, 500], [90, 430], [30, 330], [80, 240]]
+  vertex_speed: [0.0, 1.5]
+  redraw_s: 5.0
+
+density:
+  sigma: [30.0, 30.0]
+
+usv:
+  start: [100.0, 150.0]
+  velocity: [2.0, 2.0]
+  # endpoint: "tcp:127.0.0.1:5860"   # an ArduRover motorboat instance as the USV (docs/sitl.md)
+  # sysid: 250
+
+controller:
+  kind: fatii
+  k: 4.0                   # 1/s: what a velocity loop with a 0.6 s lag still follows (docs/sitl.md)
+  mass_gain: true
+  basis:
+    n: 5
+    period: 10.0           # the gusts' period
+    amplitude: 0.3         # keeps beta's extra gain (3 a^2 = 0.27) from overdriving the lag
+
+disturbance:              # what a real velocity loop leaves of wind: slow gusts, 2 m/s
+  amplitude: 2.0
+  omega: 0.6283185307179586   # 2 pi / 10 s
+
+battery:
+  policy: schedule
+  schedule:
+    - {at: 30, leave: 2}
+    - {at: 60, return: 2}
+
+transit:
+  speed: 5.0
+  land_radius: 3.0         # the UAV keeps tracking the boat on the way down; gusts move it metres
+
+run:
+  duration: 100.0
+  rate_hz: 20.0            # as fast as a real autopilot's velocity loop can use
+  seed: 7
+  settle_s: 20.0           # at 10 m/s and with the lag, a reconfiguration takes 10-15 s to settle
+
+uav_defaults:
+  max_speed: 10.0          # ArduCopter's default WPNAV_SPEED, PX4's MPC_XY_VEL_MAX is 12
+
+mavlink:
+  telemetry_hz: 20.0
+  link_timeout_s: 3.0
+  ready_timeout_s: 240.0
+
+origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}   # PX4 SITL's default home
+
+uavs:
+  - {id: uav1, start: [60, 100], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 1}
+  - {id: uav2, start: [130, 70], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 2}
+  - {id: uav3, start: [200, 90], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 3}
+  - {id: uav4, start: [270, 120], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 4}
