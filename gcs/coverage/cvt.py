@@ -198,7 +198,11 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
         raw, centroid = _scatter(raw, distinct, n, pts), _scatter(centroid, distinct, n, pts)
     result = CVTResult(pts, region, tess, m, centroid, projected, second, raw)
     if projected.any():
+        rows = np.flatnonzero(projected)
+        cells = result.cells[rows]
+        # A cell with no polygon left (its share was a sliver GEOS dropped): use the region.
+        cells = np.where(shapely.is_empty(cells), region, cells)
         with np.errstate(divide="ignore", invalid="ignore"):
-            nearest = shapely.shortest_line(result.cells[projected], shapely.points(centroid[projected]))
-        centroid[projected] = shapely.get_coordinates(nearest)[0::2]
+            nearest = shapely.shortest_line(cells, shapely.points(centroid[rows]))
+        centroid[rows] = shapely.get_coordinates(nearest)[0::2]
     return result
