@@ -92,13 +92,23 @@ class Gcs(subprocess.Popen):
         )
         self.lines: queue.Queue[str | None] = queue.Queue()
         self.out: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
+        self.err: list[str] = []
+        self._readers = [
+            threading.Thread(target=self._read, daemon=True),
+            threading.Thread(target=lambda: self.err.extend(self.stderr), daemon=True),
+        ]
+        for reader in self._readers:
+            reader.start()
 
     def _read(self) -> None:
         for line in self.stdout:
             self.out.append(line)
             self.lines.put(line)
         self.lines.put(None)
+
+    def join_output(self) -> None:
+        for reader in self._readers:
+            reader.join(timeout=10.0)
 
 
 def gcs(*args: str) -> Gcs:
@@ -124,7 +134,9 @@ def wait_for_line(proc: Gcs, needle: str, timeout: float = WAIT_S) -> str:
             proc.kill()
             pytest.fail(f"no {needle!r} within {timeout} s")
         if line is None:
-            pytest.fail(f"gcs ended before {needle!r}: {proc.stderr.read()}")
+            proc.wait(timeout=timeout)
+            proc.join_output()
+            pytest.fail(f"gcs ended before {needle!r}: {''.join(proc.err)}")
         if needle in line:
             return line
 
@@ -132,12 +144,14 @@ def wait_for_line(proc: Gcs, needle: str, timeout: float = WAIT_S) -> str:
 def finish(proc: Gcs, timeout: float = WAIT_S) -> tuple[int, str, str]:
     """Wait for gcs to end (bounded); its exit status, stdout and stderr."""
     try:
-        _, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
-        _, err = proc.communicate()
-        pytest.fail(f"gcs did not finish within {timeout} s: {err[-2000:]}")
-    return proc.returncode, "".join(proc.out), err
+        proc.wait(timeout=10.0)
+        proc.join_output()
+        pytest.fail(f"gcs did not finish within {timeout} s: {''.join(proc.err)[-2000:]}")
+    proc.join_output()
+    return proc.returncode, "".join(proc.out), "".join(proc.err)
 
 
 def config_of(path: Path) -> FleetConfig:
