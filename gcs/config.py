@@ -74,6 +74,9 @@ class UsvConfig(Strict):
     velocity: Point = Field(default=[0.0, 0.0], description="mock USV constant velocity [vx, vy] m/s")
     endpoint: str | None = Field(default=None, description="MAVLink boat: its telemetry is the density's centre")
     sysid: int = Field(default=250, ge=1, le=255, description="the boat's MAVLink system id")
+    pads: PositiveInt = Field(default=2, description="landing pads, each charging one UAV")
+    charge_time_s: PositiveFloat = Field(default=300.0, description="a charge from empty to full on a pad, s")
+    swap_time_s: PositiveFloat | None = Field(default=None, description="a battery swap instead: full after this, s")
 
 
 class BasisConfig(Strict):
@@ -114,13 +117,28 @@ class ScheduledEvent(Strict):
 
 
 class BatteryConfig(Strict):
-    policy: Literal["schedule"] = Field(default="schedule", description="schedule: the scripted events below")
+    policy: Literal["schedule", "soc", "naive"] = Field(
+        default="schedule", description="schedule: the scripted events; soc: by energy; naive: at a fixed charge"
+    )
     schedule: list[ScheduledEvent] = Field(default_factory=list)
+    capacity_wh: PositiveFloat = Field(default=60.0, description="energy of a full battery, Wh")
+    hover_w: PositiveFloat = Field(default=360.0, description="power hovering, W (endurance = capacity / hover)")
+    drag: NonNegativeFloat = Field(default=0.002, description="power grows by hover_w * drag * speed^2")
+    reserve: float = Field(default=0.2, ge=0, lt=1, description="state of charge a UAV lands with")
+    margin: float = Field(default=0.05, ge=0, lt=1, description="added to every energy estimate, of the capacity")
+    min_airborne: int = Field(default=1, ge=0, description="soc: covering UAVs never fewer than this, while feasible")
+    early_soc: float = Field(default=0.6, ge=0, le=1, description="soc: below this a UAV may go early to an idle pad")
+    target_airborne: int | None = Field(
+        default=None, ge=1, description="soc: launch charged UAVs while fewer cover; default: what the pads sustain"
+    )
+    naive_threshold: float = Field(default=0.3, ge=0, le=1, description="naive: leave at this state of charge")
+    start_soc: float = Field(default=1.0, gt=0, le=1, description="mock: state of charge at the start")
 
 
 class TransitConfig(Strict):
     speed: PositiveFloat = Field(default=10.0, description="speed of a UAV flying to the USV, m/s")
     land_radius: PositiveFloat = Field(default=1.0, description="horizontal distance to the USV to start landing, m")
+    descent_rate: PositiveFloat = Field(default=1.5, description="descent onto the USV under gcs's control, m/s")
 
 
 class RunConfig(Strict):
@@ -171,9 +189,6 @@ class SimConfig(Strict):
     guided_timeout_s: PositiveFloat = Field(default=3.0, description="ArduPilot: no setpoint this long, then brake")
     brake_s: PositiveFloat = Field(default=1.5, description="ArduPilot: time to brake to a hold")
     offboard_loss_s: PositiveFloat = Field(default=1.0, description="PX4: no setpoint this long, then failsafe to Hold")
-    battery_wh: PositiveFloat = Field(default=60.0, description="battery capacity, Wh")
-    hover_w: PositiveFloat = Field(default=350.0, description="power drawn in the air, W")
-    charge_w: PositiveFloat = Field(default=400.0, description="charging power on the ground, W")
 
 
 class UavDefaults(Strict):
@@ -190,6 +205,7 @@ class UavConfig(Strict):
     autopilot: Literal["ardupilot", "px4"] | None = None
     altitude: PositiveFloat | None = None
     max_speed: PositiveFloat | None = None
+    soc: float | None = Field(default=None, gt=0, le=1, description="mock: state of charge at the start")
 
 
 class FleetConfig(Strict):

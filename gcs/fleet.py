@@ -16,7 +16,7 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from gcs.battery import Phase, ScheduleScheduler, UavStatus
+from gcs.battery import Phase, Scheduler, UavStatus, UsvState, intercept
 from gcs.config import FleetConfig
 from gcs.control import Controller
 from gcs.coverage.cvt import CVTResult, cvt
@@ -26,7 +26,7 @@ from gcs.coverage.region import MovingPolygon
 from gcs.vehicles.base import Backend, Flight
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
-COVERING, RETURNING, LANDING, CHARGING, LAUNCHING = (int(p) for p in Phase)
+COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
 FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
 
 
@@ -58,6 +58,7 @@ class TickRecord:
     target: NDArray[np.float64]  # (n, 2) centroid or transit waypoint; NaN if not controlled
     error: NDArray[np.float64]  # (n,) |p - c| for covering UAVs; NaN otherwise
     command: NDArray[np.float64]  # (n, 2) velocity sent; zeros if none
+    soc: NDArray[np.float64]  # (n,) state of charge, 0..1 (NaN: unknown)
     mass: NDArray[np.float64]  # (n,) m_i for covering UAVs; NaN otherwise
     inside: NDArray[np.bool_]  # (n,) inside D(t)
     region: BaseGeometry
@@ -78,7 +79,7 @@ class FleetManager:
         config: FleetConfig,
         backend: Backend,
         controller: Controller,
-        scheduler: ScheduleScheduler,
+        scheduler: Scheduler,
         region: MovingPolygon,
     ) -> None:
         self.config = config
@@ -111,7 +112,8 @@ class FleetManager:
         events: list[Event] = []
         vehicles = self.backend.vehicles
         tel = self.backend.telemetry()
-        usv = self.backend.usv().position
+        usv_state = self.backend.usv()
+        usv = usv_state.position
         positions = tel.position
         flying = tel.flight == FLYING
         if self.phase[0] < 0:  # first tick: whoever is in the air covers, the rest wait on the pad
@@ -143,32 +145,48 @@ class FleetManager:
         gap = positions - usv
         near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
         for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
-            vehicles[self.ids[row]].land()  # it keeps tracking the USV on the way down
-            self._set_phase(row, LANDING, t)
+            self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
         statuses = [
-            UavStatus(uav, phase, position, since, battery)
-            for uav, phase, position, since, battery in zip(
-                self.ids, self.phase.tolist(), positions, self.since.tolist(), tel.battery.tolist(), strict=True
+            UavStatus(uav, phase, position, since, soc, altitude)
+            for uav, phase, position, since, soc, altitude in zip(
+                self.ids,
+                self.phase.tolist(),
+                positions,
+                self.since.tolist(),
+                tel.battery.tolist(),
+                tel.altitude.tolist(),
+                strict=True,
             )
         ]
-        decisions = self.scheduler.decide(t, statuses, usv)
+        decisions = self.scheduler.decide(t, statuses, UsvState(usv, usv_state.velocity))
+        for uav in decisions.critical:  # it cannot reach the USV: down where it is, and say so
+            row = self.row[uav]
+            vehicles[uav].land_here()
+            self.controller.release(uav)
+            self._set_phase(row, DOWN, t)
+            events.append(Event(t, uav, "battery_critical", f"{100 * tel.battery[row]:.0f}% left"))
+        for uav in decisions.land:
+            row = self.row[uav]
+            vehicles[uav].land()  # it keeps tracking the USV on the way down
+            self._set_phase(row, LANDING, t)
         for uav in decisions.leave:
             row = self.row[uav]
             self._set_phase(row, RETURNING, t)
             self.waypoint[row] = positions[row]
             self.caught_up[row] = False
-            events.append(Event(t, uav, "leave"))
+            events.append(Event(t, uav, "leave", decisions.why.get(uav, "")))
         for uav in decisions.charged:
+            self._set_phase(self.row[uav], READY, t)
             events.append(Event(t, uav, "charged"))
         for uav in decisions.launch:
             row = self.row[uav]
             vehicles[uav].takeoff(float(self.altitude[row]))
             self._set_phase(row, LAUNCHING, t)
-            events.append(Event(t, uav, "launch"))
+            events.append(Event(t, uav, "launch", decisions.why.get(uav, "")))
 
         covering = flying & (self.phase == COVERING)
-        returning = flying & (self.phase == RETURNING)
+        returning = flying & ((self.phase == RETURNING) | (self.phase == WAITING))
         landing = link_ok & (self.phase == LANDING) & (tel.flight == int(Flight.LANDING))
         n = len(self.ids)
         target = np.full((n, 2), np.nan)
@@ -192,7 +210,7 @@ class FleetManager:
         feedforward = np.zeros((n, 2))
         if to_usv.any():
             before = self.waypoint[to_usv].copy()
-            self._fly_waypoints(to_usv, usv, self.config.transit.speed * dt)
+            self._fly_waypoints(to_usv, usv, usv_state.velocity, self.config.transit.speed, dt)
             target[to_usv] = self.waypoint[to_usv]
             # The waypoint's own velocity is known: fed forward, the UAV follows it without lag.
             feedforward[to_usv] = (self.waypoint[to_usv] - before) / dt
@@ -221,6 +239,7 @@ class FleetManager:
             target=target,
             error=np.where(covering, np.hypot(gap[:, 0], gap[:, 1]), np.nan),
             command=command,
+            soc=tel.battery,
             mass=np.where(covering, mass, np.nan),
             inside=shapely.contains_xy(region, positions[:, 0], positions[:, 1]),
             region=region,
@@ -235,15 +254,32 @@ class FleetManager:
             started=started,
         )
 
-    def _fly_waypoints(self, returning: NDArray[np.bool_], usv: NDArray[np.float64], step: float) -> None:
-        """Each returning UAV's waypoint flies to the USV at transit speed, then rides on it."""
+    def _fly_waypoints(
+        self,
+        returning: NDArray[np.bool_],
+        usv: NDArray[np.float64],
+        usv_velocity: NDArray[np.float64],
+        speed: float,
+        dt: float,
+    ) -> None:
+        """Each returning UAV's waypoint flies at transit speed to meet the USV, then rides on it.
+
+        It heads for the meeting point of a moving boat (the intercept) when the policy says so,
+        else for where the boat is now (a pursuit, which a moving boat makes longer).
+        """
+        step = speed * dt
         gap = usv - self.waypoint
         distance = np.hypot(gap[:, 0], gap[:, 1])
         arrive = returning & (self.caught_up | (distance <= step))
         self.caught_up |= arrive
-        on_way = returning & ~arrive
         self.waypoint[arrive] = usv
-        self.waypoint[on_way] += gap[on_way] * (step / distance[on_way])[:, None]
+        for row in np.flatnonzero(returning & ~arrive):
+            aim = usv
+            if self.scheduler.aim_at_intercept:
+                met = intercept(self.waypoint[row], speed, usv, usv_velocity)
+                aim = met[0] if met is not None else usv
+            heading = aim - self.waypoint[row]
+            self.waypoint[row] = self.waypoint[row] + heading * (step / max(float(np.hypot(*heading)), step))
 
     def hold_all(self) -> None:
         """Tell every vehicle to stop: on exit, interrupt or error, nothing keeps streaming."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         command_speed=state["command_speed"].astype(float),
         inside=state["inside"].astype(bool),
         coverage_cost=run.coverage_cost,
+        soc=state["soc"].astype(float) if "soc" in state else np.full(state["x"].shape, np.nan),
     )
     wall = float(run.end["wall_time_s"]) if "wall_time_s" in run.end else run.wall_span_s
     return summarize(
@@ -37,4 +39,5 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         wall_time_s=wall,
         rrd=str(path),
         interrupted=bool(run.end.get("interrupted", not run.end)),
+        battery_base=json.loads(info["battery_base"]) if info.get("battery_base") else None,
     )

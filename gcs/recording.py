@@ -188,6 +188,7 @@ class Recorder:
         self.rec.log("map/usv", rr.Points2D.from_fields(colors=[USV_COLOR], radii=[4.0], labels=["USV"]), static=True)
         self.rec.log("fleet/tracking_error", rr.SeriesLines(names=self.ids), static=True)
         self.rec.log("fleet/compute_ms", rr.SeriesLines(names=["tick", "coverage step"]), static=True)
+        self.rec.log("fleet/battery", rr.SeriesLines(names=self.ids), static=True)
         self.rec.flush()
 
     def add_tick(self, record: TickRecord) -> None:
@@ -253,6 +254,7 @@ class Recorder:
             "inside": np.concatenate([r.inside for r in records]),
             "command_speed": np.concatenate([np.hypot(r.command[:, 0], r.command[:, 1]) for r in records]),
             "mass": np.concatenate([r.mass for r in records]),
+            "soc": np.concatenate([r.soc for r in records]),
             "phase": np.concatenate([r.phase for r in records]).astype(np.int64),
         }
         # Arrow arrays go through AnyValues as they are (a numpy array would be split per value).
@@ -266,6 +268,7 @@ class Recorder:
             indexes=times,
             columns=[scalars_column(np.array([r.covering.sum() for r in records], float))],
         )
+        rec.send_columns("fleet/battery", indexes=times, columns=[scalars_column(np.stack([r.soc for r in records]))])
         timing = np.array([[r.tick_s, r.cvt_s] for r in records]) * 1e3
         rec.send_columns("fleet/compute_ms", indexes=times, columns=[scalars_column(timing)])
         # One series per UAV on one plot; NaN (a gap) while a UAV is not covering.

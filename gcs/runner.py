@@ -18,7 +18,15 @@ from typing import Any, TextIO
 import numpy as np
 
 from gcs import __version__
-from gcs.battery import ScheduleScheduler
+from gcs.battery import (
+    BasePlan,
+    ChargeModel,
+    NaiveScheduler,
+    PowerModel,
+    Scheduler,
+    ScheduleScheduler,
+    SocScheduler,
+)
 from gcs.config import FleetConfig, dump_fleet
 from gcs.control import make_controller
 from gcs.coverage.region import MovingPolygon
@@ -44,6 +52,38 @@ class RunOptions:
 def default_rrd_path(config: FleetConfig, mock: bool) -> Path:
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{stamp}-{'mock' if mock else 'mavlink'}-{config.controller.kind}.rrd"
+
+
+def battery_base(config: FleetConfig) -> dict[str, Any]:
+    """The numbers the covering bound needs (kept in the recording, for gcs inspect)."""
+    b, u = config.battery, config.usv
+    return {
+        "policy": b.policy,
+        "capacity_wh": b.capacity_wh,
+        "hover_w": b.hover_w,
+        "reserve": b.reserve,
+        "charge_time_s": u.charge_time_s,
+        "swap_time_s": u.swap_time_s,
+        "pads": u.pads,
+    }
+
+
+def make_scheduler(config: FleetConfig) -> Scheduler:
+    b, u = config.battery, config.usv
+    plan = BasePlan(
+        power=PowerModel(b.capacity_wh, b.hover_w, b.drag),
+        charge=ChargeModel(u.charge_time_s, u.swap_time_s),
+        pads=u.pads,
+        reserve=b.reserve,
+        margin=b.margin,
+        transit_speed=config.transit.speed,
+        descent_rate=config.transit.descent_rate,
+    )
+    if b.policy == "soc":
+        return SocScheduler(plan, min_airborne=b.min_airborne, early_soc=b.early_soc, target_airborne=b.target_airborne)
+    if b.policy == "naive":
+        return NaiveScheduler(plan, threshold=b.naive_threshold)
+    return ScheduleScheduler(b.schedule, plan)
 
 
 def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
@@ -100,7 +140,10 @@ def run_fleet(
     controller = make_controller(
         c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain, basis_amplitude=c.basis.amplitude
     )
-    fleet = FleetManager(config, backend, controller, ScheduleScheduler(config.battery.schedule), region)
+    scheduler = make_scheduler(config)
+    for warning in scheduler.warnings:
+        print(f"gcs: warning: {warning}", file=sys.stderr)
+    fleet = FleetManager(config, backend, controller, scheduler, region)
     rrd = options.rrd or default_rrd_path(config, options.mock)
     ids = [u.id for u in config.uavs]
     info = {
@@ -112,6 +155,7 @@ def run_fleet(
         "rate_hz": config.run.rate_hz,
         "seed": config.run.seed,
         "gcs_version": __version__,
+        "battery_base": json.dumps(battery_base(config)),
     }
     recorder = Recorder(rrd, info, dump_fleet(config), flush_every=max(1, round(FLUSH_EVERY_S / dt)))
     metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt)
@@ -142,6 +186,7 @@ def run_fleet(
                     np.hypot(record.command[:, 0], record.command[:, 1]),
                     record.inside,
                     record.coverage_cost,
+                    record.soc,
                 )
                 for event in record.events:
                     events.append(event)
@@ -166,6 +211,7 @@ def run_fleet(
         wall_time_s=wall,
         rrd=str(rrd),
         interrupted=interrupted,
+        battery_base=battery_base(config),
     )
     if options.summary is not None:
         options.summary.parent.mkdir(parents=True, exist_ok=True)
@@ -237,6 +283,16 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"   max command {m(summary['max_command_speed_mps'], ' m/s')}"
         f"   outside region {summary['time_outside_region_s']:.2f} s",
     ]
+    battery = summary.get("battery") or {}
+    bound = battery.get("bound")
+    if bound and battery.get("policy") != "schedule":
+        low = battery.get("min_soc_airborne")
+        ratio = cover["mean"] / bound["covering"] if bound["covering"] else float("nan")
+        lines.append(
+            f"  battery         {battery['policy']}: covering mean {cover['mean']:.2f} of bound"
+            f" {bound['covering']:.2f} ({100 * ratio:.0f}%)"
+            f"   lowest in air {'n/a' if low is None else f'{100 * low:.0f}%'}   critical {battery['critical']}"
+        )
     kinds: dict[str, int] = {}
     for event in summary["events"]:
         kinds[event["kind"]] = kinds.get(event["kind"], 0) + 1

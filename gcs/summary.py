@@ -59,6 +59,45 @@ class RunArrays:
     command_speed: NDArray[np.float64]
     inside: NDArray[np.bool_]
     coverage_cost: NDArray[np.float64]  # (ticks,)
+    soc: NDArray[np.float64]  # state of charge, 0..1, NaN where unknown
+
+
+def transit_time_s(events: list[dict[str, Any]]) -> float | None:
+    """Mean time a battery cycle spends in transit: leave -> landed, plus launch -> rejoin."""
+    out: dict[str, float] = {}
+    legs: list[float] = []
+    for e in events:
+        kind, uav = e["kind"], e["uav"]
+        if kind in ("leave", "launch"):
+            out[uav] = e["t"]
+        elif kind in ("landed", "rejoin") and uav in out:
+            legs.append(e["t"] - out.pop(uav))
+    cycles = len(legs) / 2
+    return sum(legs) / cycles if cycles >= 1 else None
+
+
+def battery_summary(run: RunArrays, events: list[dict[str, Any]], base: dict[str, Any] | None) -> dict[str, Any]:
+    """Lowest charge in the air, and the covering bound of the fleet's batteries and pads."""
+    airborne_soc = np.where(run.airborne, run.soc, np.nan)
+    low = float(np.nanmin(airborne_soc)) if np.isfinite(airborne_soc).any() else None
+    critical = sum(1 for e in events if e["kind"] == "battery_critical")
+    out: dict[str, Any] = {"min_soc_airborne": low, "critical": critical}
+    if base:
+        from gcs.battery.energy import covering_bound
+
+        flight = base["capacity_wh"] * 3600.0 * (1.0 - base["reserve"]) / base["hover_w"]
+        charge = base["swap_time_s"] if base.get("swap_time_s") else (1.0 - base["reserve"]) * base["charge_time_s"]
+        transit = transit_time_s(events)
+        n = run.covering.shape[1] if run.covering.ndim == 2 else 0
+        out["policy"] = base["policy"]
+        out["bound"] = {
+            "flight_s": round(flight, 3),
+            "charge_s": round(charge, 3),
+            "transit_s": None if transit is None else round(transit, 3),
+            "pads": base["pads"],
+            "covering": round(covering_bound(n, flight, charge, transit or 0.0, base["pads"]), 4),
+        }
+    return out
 
 
 def settled_mask(t: NDArray[np.float64], covering: NDArray[np.bool_], settle_s: float) -> NDArray[np.bool_]:
@@ -78,7 +117,7 @@ def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[s
     if ticks == 0:  # stopped before the mission began: every per-tick array is empty
         n = int(meta.get("uavs") or 0)
         empty_b, empty_f = np.zeros((0, n), dtype=bool), np.zeros((0, n))
-        run = RunArrays(run.t, empty_b, empty_b, empty_f, np.zeros((0, n, 2)), empty_f, empty_b, np.zeros(0))
+        run = RunArrays(run.t, empty_b, empty_b, empty_f, np.zeros((0, n, 2)), empty_f, empty_b, np.zeros(0), empty_f)
     err = np.where(run.covering, run.error, np.nan)
     settled = settled_mask(run.t, run.covering, settle_s)
     settled_err = err[settled]
@@ -114,6 +153,7 @@ def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[s
         "min_separation_m": None if separation == float("inf") else separation,
         "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else 0.0,
         "time_outside_region_s": round(outside_ticks * dt, 6),
+        "battery": battery_summary(run, meta.get("events", []), meta.get("battery_base")),
         "rrd": meta.get("rrd"),
     }
     if meta.get("interrupted"):
@@ -143,6 +183,7 @@ class RunMetrics:
         command_speed: NDArray[np.float64],
         inside: NDArray[np.bool_],
         coverage_cost: float,
+        soc: NDArray[np.float64],
     ) -> None:
         rows = self._rows
         rows["t"].append(t)
@@ -153,6 +194,7 @@ class RunMetrics:
         rows["command_speed"].append(command_speed)
         rows["inside"].append(inside)
         rows["coverage_cost"].append(coverage_cost)
+        rows["soc"].append(soc)
 
     def arrays(self) -> RunArrays:
         return RunArrays(**{name: np.array(values) for name, values in self._rows.items()})

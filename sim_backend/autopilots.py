@@ -71,6 +71,7 @@ class SimAutopilot:
         self.plant = plant
         self.frame = frame
         self.battery = battery
+        self.on_pad = False  # on one of the USV's charging pads (the boat says, each step)
         self.readiness = readiness
         self.started = started
         self.guided_timeout_s = guided_timeout_s
@@ -420,7 +421,7 @@ class SimAutopilot:
             self.armed = False
             self.on_touchdown(now)
         speed = float(np.hypot(*self.plant.velocity[row, :2]))
-        self.battery.step(dt, self.airborne, speed)
+        self.battery.step(dt, self.airborne, speed, charging=self.on_pad)
         self.tick(now)
 
     def on_touchdown(self, now: float) -> None:

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.battery.energy import PowerModel
+from gcs.battery.pads import ChargeModel
 from sim_backend.disturbance import RotatingWind
 
 
@@ -114,32 +116,49 @@ class FleetPlant:
 
 @dataclass
 class Battery:
-    """A battery that drains in the air and charges on the ground (energy in Wh)."""
+    """A battery that drains in the air (the fleet's power model) and charges on the ground."""
 
-    capacity_wh: float
-    hover_w: float
-    charge_w: float
-    energy_wh: float = -1.0
+    power: PowerModel
+    charge: ChargeModel
+    soc: float = 1.0
+    charging: bool = False
+    _on_pad_s: float = 0.0
 
-    def __post_init__(self) -> None:
-        if self.energy_wh < 0:
-            self.energy_wh = self.capacity_wh
-
-    def step(self, dt: float, airborne: bool, speed: float) -> None:
+    def step(self, dt: float, airborne: bool, speed: float, charging: bool = False) -> None:
+        """Drain in the air; charge on a pad of the USV (``charging``); on the deck, neither."""
         if airborne:
-            # Hover power plus a drag term in speed squared (about +20 % at 10 m/s).
-            power = self.hover_w * (1.0 + 0.002 * speed * speed)
-            self.energy_wh = max(0.0, self.energy_wh - power * dt / 3600.0)
+            used = float(self.power.energy_wh(dt, speed)) / self.power.capacity_wh
+            self.soc = max(0.0, self.soc - used)
+        self.charging = charging and not airborne
+        if not self.charging:
+            self._on_pad_s = 0.0
+            return
+        self._on_pad_s += dt
+        if self.charge.swap_time_s is not None:
+            if self._on_pad_s >= self.charge.swap_time_s:
+                self.soc = 1.0
         else:
-            self.energy_wh = min(self.capacity_wh, self.energy_wh + self.charge_w * dt / 3600.0)
+            self.soc = self.charge.soc_after(self.soc, dt)
+
+    @property
+    def capacity_wh(self) -> float:
+        return self.power.capacity_wh
+
+    @property
+    def energy_wh(self) -> float:
+        return self.soc * self.power.capacity_wh
 
     @property
     def remaining(self) -> float:
-        return self.energy_wh / self.capacity_wh
+        return self.soc
 
     @property
     def voltage(self) -> float:
-        return 10.5 + 2.1 * self.remaining  # a 3S pack, 12.6 V full
+        return 10.5 + 2.1 * self.soc  # a 3S pack, 12.6 V full
 
     def current(self, airborne: bool) -> float:
-        return self.hover_w / self.voltage if airborne else -self.charge_w / self.voltage
+        if airborne:
+            return self.power.hover_w / self.voltage
+        if not self.charging or self.soc >= 1.0:
+            return 0.0
+        return -self.power.capacity_wh * 3600.0 / self.charge.charge_time_s / self.voltage

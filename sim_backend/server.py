@@ -18,13 +18,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.battery.energy import PowerModel
+from gcs.battery.pads import ChargeModel
 from gcs.config import FleetConfig
 from gcs.geodesy import LocalFrame
 from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness, SimAutopilot
+from sim_backend.boat import ChargingPads
 from sim_backend.disturbance import RotatingWind
 from sim_backend.physics import Battery, FleetPlant, Law
+
+ABOARD_RADIUS_M = 5.0  # a UAV that lands this close to the boat's centre has landed on it
 
 
 @dataclass
@@ -120,6 +126,9 @@ class SimFleet:
         self.physics_dt = 1.0 / sim.physics_hz
         self.endpoints: dict[str, Endpoint] = {}
         self.vehicles: list[SimAutopilot] = []
+        b = config.battery
+        power = PowerModel(b.capacity_wh, b.hover_w, b.drag)
+        charge = ChargeModel(config.usv.charge_time_s, config.usv.swap_time_s)
         started = clock()
         for index, uav in enumerate(config.uavs):
             if not uav.endpoint:
@@ -130,7 +139,7 @@ class SimFleet:
                 index,
                 self.plant,
                 self.frame,
-                Battery(sim.battery_wh, sim.hover_w, sim.charge_w),
+                Battery(power, charge, soc=uav.soc or config.battery.start_soc),
                 readiness,
                 started,
                 guided_timeout_s=sim.guided_timeout_s,
@@ -144,10 +153,17 @@ class SimFleet:
             row = len(config.uavs)
             self.plant.cruise[row, :2] = config.usv.velocity
             self.boat = ArduBoatSim(
-                config.usv.sysid, row, self.plant, self.frame, Battery(1000.0, 50.0, 0.0), readiness, started
+                config.usv.sysid,
+                row,
+                self.plant,
+                self.frame,
+                Battery(PowerModel(1000.0, 50.0, 0.0), ChargeModel()),
+                readiness,
+                started,
             )
             self._endpoint(config.usv.endpoint).vehicles[self.boat.sysid] = self.boat
             self.vehicles.append(self.boat)
+        self.pads = ChargingPads(config.usv.pads)
         self.selector = selectors.DefaultSelector()
         for endpoint in self.endpoints.values():
             self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
@@ -207,7 +223,9 @@ class SimFleet:
         steps = 0
         while self.t_sim + self.physics_dt <= now:
             self.t_sim += self.physics_dt
+            before = self.plant.position.copy()
             self.plant.step(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
+            self._aboard_step(before)
             for vehicle in self.vehicles:
                 vehicle.step(self.t_sim, self.physics_dt)
             self.steps += 1
@@ -220,6 +238,25 @@ class SimFleet:
             for vehicle in endpoint.vehicles.values():
                 while vehicle.outbox:
                     endpoint.write(vehicle.outbox.popleft())
+
+    def _aboard_step(self, before: NDArray[np.float64]) -> None:
+        """UAVs landed on the USV ride on it, and its pads charge them (see sim_backend.boat)."""
+        uavs = [v for v in self.vehicles if v is not self.boat]
+        if not uavs:
+            return
+        rows = np.array([v.row for v in uavs])
+        plant = self.plant
+        grounded = plant.law[rows] == Law.GROUND
+        if self.boat is None:  # no boat vehicle: wherever a UAV lands is the USV
+            aboard = grounded
+        else:
+            boat = self.boat.row
+            gap = np.hypot(*(plant.position[rows, :2] - before[boat, :2]).T)
+            aboard = grounded & (gap <= ABOARD_RADIUS_M)
+            plant.position[rows[aboard], :2] += plant.position[boat, :2] - before[boat, :2]
+        on_pad = self.pads.allocate(aboard, np.array([v.battery.soc for v in uavs]), plant.touched_down[rows])
+        for vehicle, charging in zip(uavs, on_pad.tolist(), strict=True):
+            vehicle.on_pad = charging
 
     @property
     def _t0(self) -> float:

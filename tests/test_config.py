@@ -139,6 +139,7 @@ def test_bad_input_has_no_traceback_from_the_installed_command(tmp_path):
 )
 def test_every_example_fleet_file_is_valid(example):
     config = load_fleet(example)
-    assert all(u.endpoint for u in config.uavs)  # they are all MAVLink fleets
+    endpoints = [bool(u.endpoint) for u in config.uavs]
+    assert all(endpoints) or not any(endpoints)  # a MAVLink fleet, or a mock-only one
     sysids = [(u.endpoint, config.uav_sysid(i)) for i, u in enumerate(config.uavs)]
     assert len(set(sysids)) == len(sysids)

@@ -86,6 +86,10 @@ class Vehicle(ABC):
         """Land on the USV's pad (the USV is where the vehicle is told to be)."""
 
     @abstractmethod
+    def land_here(self) -> None:
+        """Land straight down where it is (it cannot make it to the USV)."""
+
+    @abstractmethod
     def takeoff(self, altitude: float) -> None:
         """Take off from where it stands to ``altitude`` metres and hover there."""
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.battery.energy import PowerModel
+from gcs.battery.pads import ChargeModel
 from gcs.config import ConfigError, FleetConfig
 from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UavTelemetry, UsvTelemetry, Vehicle
 from sim_backend.disturbance import RotatingWind
@@ -30,6 +32,7 @@ class MockVehicle(Vehicle):
             velocity=f.velocity[i].copy(),
             altitude=float(f.altitude[i]),
             flight=Flight(int(f.phase[i])),
+            battery=float(f.soc[i]),
         )
 
     def send_velocity(self, velocity: NDArray[np.float64]) -> None:
@@ -38,6 +41,9 @@ class MockVehicle(Vehicle):
 
     def land(self) -> None:
         self._fleet.land(self._i)
+
+    def land_here(self) -> None:
+        self._fleet.land(self._i, on_usv=False)
 
     def takeoff(self, altitude: float) -> None:
         self._fleet.takeoff(self._i, altitude)
@@ -64,6 +70,10 @@ class MockBackend(Backend):
             substeps=config.mock.substeps,
             climb_rate=config.mock.climb_rate,
             descent_rate=config.mock.descent_rate,
+            power=PowerModel(config.battery.capacity_wh, config.battery.hover_w, config.battery.drag),
+            charge=ChargeModel(config.usv.charge_time_s, config.usv.swap_time_s),
+            soc=np.array([u.soc or config.battery.start_soc for u in config.uavs]),
+            pads=config.usv.pads,
         )
         self.vehicles = {uav.id: MockVehicle(self._fleet, i, uav.id) for i, uav in enumerate(config.uavs)}
 
@@ -75,7 +85,7 @@ class MockBackend(Backend):
             velocity=f.velocity.copy(),
             altitude=f.altitude.copy(),
             flight=f.phase.copy(),
-            battery=np.full(n, np.nan),
+            battery=f.soc.copy(),
             link_ok=np.ones(n, dtype=bool),
         )
 

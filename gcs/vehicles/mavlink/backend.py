@@ -42,6 +42,7 @@ class MavlinkBackend(Backend):
             command_retries=m.command_retries,
             link_timeout_s=m.link_timeout_s,
             stream_before_offboard_s=m.stream_before_offboard_s,
+            descent_speed=config.transit.descent_rate,
         )
         self._pending_events: list[tuple[str, str, str]] = []
         self.links: dict[str, Link] = {}

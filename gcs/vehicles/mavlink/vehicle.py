@@ -70,7 +70,7 @@ class MavlinkTimings:
     link_timeout_s: float = 3.0  # silent this long: the link is lost
     stream_before_offboard_s: float = 1.0  # PX4: setpoints streamed before asking for OFFBOARD
     final_descent_m: float = 1.5  # below this a landing UAV switches to the autopilot's LAND
-    descent_speed: float = 1.5  # m/s while descending onto the USV under gcs's control
+    descent_speed: float = 1.5  # m/s while descending onto the USV under gcs's control (transit.descent_rate)
     altitude_gain: float = 1.0  # 1/s: vertical speed per metre of altitude error
 
 
@@ -242,6 +242,11 @@ class MavlinkVehicle(Vehicle):
             self.stage = Stage.LANDING
             self._start(self._land_task())
 
+    def land_here(self) -> None:
+        if self.stage in (Stage.FLYING, Stage.TAKEOFF, Stage.LANDING) and self.autopilot is not None:
+            self.stage = Stage.LANDING
+            self._start(self._land_here_task())
+
     def hold(self) -> None:
         """Stop in the air (BRAKE, or PX4's Hold): nothing streams after this."""
         self._hold_stream = False
@@ -400,6 +405,13 @@ class MavlinkVehicle(Vehicle):
     def _arm(self) -> Task:
         yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         yield from self._wait_until(lambda: self.armed, timeout=3.0)
+
+    def _land_here_task(self) -> Task:
+        assert self.autopilot is not None
+        ap = self.autopilot
+        yield from self._until_done(lambda: self._set_mode(ap.land_mode))
+        yield from self._wait_until(lambda: self.on_ground)
+        self.stage = Stage.GROUND
 
     def _land_task(self) -> Task:
         assert self.autopilot is not None
