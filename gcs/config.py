@@ -86,7 +86,7 @@ class BasisConfig(Strict):
 
 
 class ControllerConfig(Strict):
-    kind: str = Field(default="fatii", description="fatii (eq. 11) or proportional (u = -k e)")
+    kind: str = Field(default="fatii", description="fatii (eq. 11), proportional (u = -k e), tvd (TVD-C) or fatii_ff")
     k: PositiveFloat = Field(default=40.0, description="the gain k, 1/s")
     mass_gain: bool = Field(default=True, description="use k_i = k + m_i / 4 (Theorem 1) rather than k")
     basis: BasisConfig = BasisConfig()

@@ -12,13 +12,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.battery import Phase, Scheduler, UavStatus, UsvState, intercept
 from gcs.config import FleetConfig
-from gcs.control import Controller
+from gcs.control import CentroidMotion, Controller
 from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
@@ -221,8 +222,19 @@ class FleetManager:
         c_dot = self._targets.velocity(ids, target[controlled], positions[controlled], dt)
         if controlled.size:
             e = positions[controlled] - target[controlled]
+            motion = None
+            if getattr(self.controller, "uses_centroid_motion", False):
+                motion = self._centroid_motion(t, controlled, cover_rows, usv_state.velocity)
             command[controlled] = self.controller.step(
-                t, dt, ids, e, c_dot, mass[controlled], self.max_speed[controlled], feedforward=feedforward[controlled]
+                t,
+                dt,
+                ids,
+                e,
+                c_dot,
+                mass[controlled],
+                self.max_speed[controlled],
+                feedforward=feedforward[controlled],
+                centroid_motion=motion,
             )
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])
@@ -253,6 +265,21 @@ class FleetManager:
             tick_s=time.perf_counter() - started,
             started=started,
         )
+
+    def _centroid_motion(
+        self, t: float, controlled: NDArray[np.intp], cover_rows: NDArray[np.intp], usv_velocity: NDArray[np.float64]
+    ) -> CentroidMotion:
+        """dc/dt and dc/dp of this tick's CVT, for the controlled rows (zero for those in transit)."""
+        m = controlled.size
+        if cover_rows.size == 0 or self.last_cvt is None:
+            return CentroidMotion(np.zeros((m, 2)), sp.csr_matrix((2 * m, 2 * m)))
+        derivs = self.last_cvt.derivatives(usv_velocity, self.region.boundary_velocity_at(t))
+        at = np.searchsorted(controlled, cover_rows)  # covering rows among the controlled
+        partial = np.zeros((m, 2))
+        partial[at] = derivs.partial
+        jac = derivs.jacobian.tocoo()
+        moved = 2 * at[jac.row // 2] + jac.row % 2, 2 * at[jac.col // 2] + jac.col % 2
+        return CentroidMotion(partial, sp.csr_matrix((jac.data, moved), shape=(2 * m, 2 * m)))
 
     def _fly_waypoints(
         self,

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from gcs.control.basis import FourierBasis
 from gcs.control.fatii import FatiiController
 from gcs.control.proportional import ProportionalController
+from gcs.control.tvd import CentroidMotion, FatiiFeedforwardController, TvdController
 
 
 class Controller(Protocol):
@@ -26,11 +27,13 @@ class Controller(Protocol):
         mass: NDArray[np.float64],
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
+        centroid_motion: CentroidMotion | None = None,
     ) -> NDArray[np.float64]:
         """Velocity commands (m, 2) at time t for UAVs ``ids`` with errors e = p - c.
 
         ``feedforward`` (m, 2), if given, is the known velocity of a target that does not depend
-        on the UAVs (a transit waypoint); it is added to the command.
+        on the UAVs (a transit waypoint); it is added to the command. ``centroid_motion``
+        (dc/dt and dc/dp) is given to controllers whose ``uses_centroid_motion`` is true.
         """
         ...
 
@@ -39,7 +42,7 @@ class Controller(Protocol):
         ...
 
 
-CONTROLLER_KINDS = ("fatii", "proportional")
+CONTROLLER_KINDS = ("fatii", "proportional", "tvd", "fatii_ff")
 
 
 def make_controller(
@@ -49,14 +52,21 @@ def make_controller(
         return FatiiController(k, FourierBasis(basis_n, basis_period, basis_amplitude), mass_gain=mass_gain)
     if kind == "proportional":
         return ProportionalController(k)
+    if kind == "tvd":
+        return TvdController(k)
+    if kind == "fatii_ff":
+        return FatiiFeedforwardController(k, FourierBasis(basis_n, basis_period, basis_amplitude), mass_gain=mass_gain)
     raise ValueError(f"unknown controller kind {kind!r}; known: {', '.join(CONTROLLER_KINDS)}")
 
 
 __all__ = [
     "CONTROLLER_KINDS",
+    "CentroidMotion",
     "Controller",
     "FatiiController",
+    "FatiiFeedforwardController",
     "FourierBasis",
     "ProportionalController",
+    "TvdController",
     "make_controller",
 ]

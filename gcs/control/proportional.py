@@ -33,6 +33,7 @@ class ProportionalController:
         mass: NDArray[np.float64],
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
+        centroid_motion: object = None,
     ) -> NDArray[np.float64]:
         u = proportional_command(e, self.k)
         return saturate(u if feedforward is None else u + feedforward, max_speed)

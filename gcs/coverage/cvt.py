@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.coverage.density import Gaussian
+from gcs.coverage.derivatives import BoundaryVelocity, CentroidDerivatives, centroid_derivatives
 from gcs.coverage.integrals import standard_moments
 from gcs.coverage.region import polygonal_part
 from gcs.coverage.voronoi import Tessellation, nearest_site, tessellate
@@ -47,6 +48,8 @@ class CVTResult:
         projected: NDArray[np.bool_],
         second_moment: NDArray[np.float64],
         raw_centroid: NDArray[np.float64],
+        density: Gaussian | None = None,
+        distinct: NDArray[np.intp] | None = None,
     ) -> None:
         self.points = points
         self.region = region
@@ -62,6 +65,9 @@ class CVTResult:
         """(n, 2) int over the cell of (x - c_x)^2 phi and (y - c_y)^2 phi, about the raw centroid."""
         self.raw_centroid = raw_centroid
         """(n, 2) the centroid before any projection into the cell."""
+        self.density = density
+        self.distinct = distinct
+        """Rows of the points the tessellation's sites are (None: all points are distinct)."""
         self._cells: NDArray[np.object_] | None = None
 
     @property
@@ -73,6 +79,19 @@ class CVTResult:
         if self._cells is None:
             self._cells = polygon_cells(self.points, self.region)
         return self._cells
+
+    def derivatives(
+        self, mean_velocity: ArrayLike = (0.0, 0.0), boundary_velocity: BoundaryVelocity | None = None
+    ) -> CentroidDerivatives:
+        """dc/dt (the region's and the density's motion) and dc/dp, from the same boundary
+        integrals (``gcs.coverage.derivatives``). ``total(p_dot)`` of the result is c_dot.
+
+        mean_velocity: the density's mean, m/s; boundary_velocity: the region outline's velocity
+        at points of it (``polygon_velocity(vertices, vertex_velocities)``), None if at rest.
+        """
+        if self.density is None:
+            raise ValueError("this result was built without its density")
+        return centroid_derivatives(self, self.density, mean_velocity, boundary_velocity)
 
     def locational_cost(self) -> float:
         """H(p) = sum_i int_{V_i} |x - p_i|^2 phi dx, the locational cost under eq. (3).
@@ -157,7 +176,7 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
     n = pts.shape[0]
     if n == 0:
         empty = np.zeros((0, 2))
-        return CVTResult(pts, region, None, np.zeros(0), empty, np.zeros(0, bool), empty, empty)
+        return CVTResult(pts, region, None, np.zeros(0), empty, np.zeros(0, bool), empty, empty, density)
 
     first = _duplicate_groups(pts)
     distinct = None if first is None else np.flatnonzero(first == np.arange(n))
@@ -196,7 +215,7 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
             _scatter(projected, distinct, n, False),
         )
         raw, centroid = _scatter(raw, distinct, n, pts), _scatter(centroid, distinct, n, pts)
-    result = CVTResult(pts, region, tess, m, centroid, projected, second, raw)
+    result = CVTResult(pts, region, tess, m, centroid, projected, second, raw, density, distinct)
     if projected.any():
         rows = np.flatnonzero(projected)
         cells = result.cells[rows]

@@ -13,6 +13,8 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
+from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
+
 # A piece of a repaired polygon smaller than this share of the whole is a sliver left where two
 # edges crossed: it carries no area worth covering, and GEOS's overlay misbehaves on it.
 SLIVER_SHARE = 1e-9
@@ -91,3 +93,7 @@ class MovingPolygon:
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         """D(t), valid and polygonal, and whether it needed repair at this t."""
         return repair(shapely.polygons(self.vertices_at(t)))
+
+    def boundary_velocity_at(self, t: float) -> BoundaryVelocity:
+        """The velocity of the outline's points at t (linear along each edge, as the vertices move)."""
+        return polygon_velocity(self.vertices_at(t), self.vertex_velocities_at(t))

@@ -45,6 +45,7 @@ class Tessellation:
     voronoi_b: NDArray[np.float64]
     voronoi_left: NDArray[np.intp]  # (V,) the site on the left of a -> b
     voronoi_right: NDArray[np.intp]  # (V,) the site on the right
+    region_pieces: int = 0  # the first this many segments of edge_a/edge_b lie on the region's boundary
 
 
 def region_rings(region: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -152,7 +153,7 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
     if ra.shape[0] == 0 or n == 0:
         empty = np.zeros((0, 2))
         none = np.zeros(0, dtype=np.intp)
-        return Tessellation(sites, empty, empty, none, empty, empty, none, none)
+        return Tessellation(sites, empty, empty, none, empty, empty, none, none, 0)
     # Work relative to a local origin: bisector arithmetic loses digits far from (0, 0).
     origin = ra.mean(axis=0)
     local = sites - origin
@@ -210,7 +211,7 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
     edge_a = np.concatenate([pa, va, vb]) + origin
     edge_b = np.concatenate([pb, vb, va]) + origin
     edge_owner = np.concatenate([owner, v_left, v_right])
-    return Tessellation(sites, edge_a, edge_b, edge_owner, va + origin, vb + origin, v_left, v_right)
+    return Tessellation(sites, edge_a, edge_b, edge_owner, va + origin, vb + origin, v_left, v_right, pa.shape[0])
 
 
 def nearest_site(sites: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.intp]:
