@@ -165,6 +165,25 @@ def _scatter(values: NDArray[Any], rows: NDArray[np.intp], n: int, fill: Any) ->
     return out
 
 
+def _nearest_on_cells(tess: Tessellation, cells: NDArray[np.intp], points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The nearest point to each of ``points`` on the boundary segments of its cell in ``cells``."""
+    slot = np.full(tess.sites.shape[0], -1)
+    slot[cells] = np.arange(cells.size)
+    mine = np.flatnonzero(slot[tess.edge_owner] >= 0)
+    which = slot[tess.edge_owner[mine]]
+    a, b, p = tess.edge_a[mine], tess.edge_b[mine], points[which]
+    ab = b - a
+    length2 = np.sum(ab * ab, axis=1)
+    t = np.clip(np.sum((p - a) * ab, axis=1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    near = a + t[:, None] * ab
+    gap = np.sum((near - p) ** 2, axis=1)
+    order = np.lexsort((gap, which))  # per cell, the nearest segment first
+    first = order[np.flatnonzero(np.r_[True, which[order][1:] != which[order][:-1]])]
+    out = points.copy()
+    out[which[first]] = near[first]
+    return out
+
+
 def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult:
     """Voronoi cells of ``points`` clipped to ``region``, their masses and centroids of ``density``.
 
@@ -183,7 +202,16 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
     sites = pts if distinct is None else pts[distinct]
     d = sites.shape[0]
     tess = tessellate(sites, region)
-    moments = standard_moments(density.standardize(tess.edge_a), density.standardize(tess.edge_b), tess.edge_owner, d)
+    # Each Voronoi edge once, for the cells on both its sides; then the region's own pieces.
+    shared = tess.region_pieces + tess.voronoi_a.shape[0]
+    right = np.concatenate([np.full(tess.region_pieces, -1), tess.voronoi_right])
+    moments = standard_moments(
+        density.standardize(tess.edge_a[:shared]),
+        density.standardize(tess.edge_b[:shared]),
+        tess.edge_owner[:shared],
+        d,
+        right,
+    )
 
     sigma, mean = density.sigma_array, density.mean_array
     m = moments.mass
@@ -208,6 +236,9 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
     own = nearest_site(sites, centroid) == np.arange(d)
     projected = has_mass & ~(in_region & own)
 
+    if projected.any():  # onto the nearest point of the cell: of its boundary, since it is outside
+        centroid[projected] = _nearest_on_cells(tess, np.flatnonzero(projected), centroid[projected])
+
     if distinct is not None:  # coincident points after the first get nothing (module docstring)
         m, second, projected = (
             _scatter(m, distinct, n, 0.0),
@@ -216,12 +247,4 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
         )
         raw, centroid = _scatter(raw, distinct, n, pts), _scatter(centroid, distinct, n, pts)
     result = CVTResult(pts, region, tess, m, centroid, projected, second, raw, density, distinct)
-    if projected.any():
-        rows = np.flatnonzero(projected)
-        cells = result.cells[rows]
-        # A cell with no polygon left (its share was a sliver GEOS dropped): use the region.
-        cells = np.where(shapely.is_empty(cells), region, cells)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            nearest = shapely.shortest_line(cells, shapely.points(centroid[rows]))
-        centroid[rows] = shapely.get_coordinates(nearest)[0::2]
     return result

@@ -90,20 +90,26 @@ def edge_geometry(
 
 
 def _mass_terms(
-    h: NDArray[np.float64], ta: NDArray[np.float64], tb: NDArray[np.float64], owner: NDArray[np.intp], n: int
+    h: NDArray[np.float64],
+    ta: NDArray[np.float64],
+    tb: NDArray[np.float64],
+    owner: NDArray[np.intp],
+    n: int,
+    right: NDArray[np.intp] | None = None,
 ) -> NDArray[np.float64]:
     """Mass of each cell from the radial-flux form (module docstring)."""
     length = tb - ta
     pieces = np.ceil(length * (1.0 / PIECE_LENGTH)).astype(np.intp)
     np.maximum(pieces, 1, out=pieces)
     if pieces.size == int(pieces.sum()):  # every edge is one piece (small cells): no bookkeeping
-        t0, step, hp, owner_of_piece = ta, length, h, owner
+        t0, step, hp, owner_of_piece, right_of_piece = ta, length, h, owner, right
     else:
         edge_of_piece = np.repeat(np.arange(h.size), pieces)
         k = np.arange(edge_of_piece.size) - (np.cumsum(pieces) - pieces)[edge_of_piece]
         step = (length / pieces)[edge_of_piece]
         t0 = ta[edge_of_piece] + k * step
         hp, owner_of_piece = h[edge_of_piece], owner[edge_of_piece]
+        right_of_piece = None if right is None else right[edge_of_piece]
     t1 = t0 + step
     # A piece is near when it passes within NEAR_RADIUS of the mean: then the smooth form.
     closest = np.minimum(np.maximum(0.0, t0), t1)
@@ -121,7 +127,8 @@ def _mass_terms(
     # cut is crossed). arctan2 keeps h = 0 (a far piece on a line through the mean) at 0.
     angle = np.arctan2(step * hp, hp * hp + t0 * t1) * ~near  # = atan(t1/h) - atan(t0/h)
 
-    integral, winding, near_count = cell_sums(owner_of_piece, np.stack([piece_integral, angle, near], axis=1), n).T
+    terms = np.stack([piece_integral, angle, near], axis=1)
+    integral, winding, near_count = two_sided_sums(owner_of_piece, right_of_piece, terms, n, unsigned=2).T
     winding = winding * (0.5 / np.pi)
     return integral + np.where(near_count > 0, winding, np.rint(winding))
 
@@ -133,20 +140,43 @@ def cell_sums(owner: NDArray[np.intp], weights: NDArray[np.float64], n: int) -> 
     return np.stack([np.bincount(owner, weights=weights[:, c], minlength=n) for c in range(weights.shape[1])], axis=1)
 
 
+def two_sided_sums(
+    owner: NDArray[np.intp], right: NDArray[np.intp] | None, weights: NDArray[np.float64], n: int, unsigned: int = -1
+) -> NDArray[np.float64]:
+    """Per-cell sums of the edges' weights (E, k): added to the cell on each edge's left
+    (``owner``) and subtracted from the one on its right (``right``, -1 for none), for which the
+    edge runs the other way. Column ``unsigned`` (a count) is added to both."""
+    if right is None:
+        return cell_sums(owner, weights, n)
+    two = right >= 0
+    flipped = -weights[two]
+    if unsigned >= 0:
+        flipped[:, unsigned] = weights[two, unsigned]
+    return cell_sums(np.concatenate([owner, right[two]]), np.concatenate([weights, flipped]), n)
+
+
 def standard_moments(
-    a: NDArray[np.float64], b: NDArray[np.float64], owner: NDArray[np.intp], n: int
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    owner: NDArray[np.intp],
+    n: int,
+    right: NDArray[np.intp] | None = None,
 ) -> StandardMoments:
     """Moments of g(u) g(v) over n cells, given their oriented ring edges A -> B.
 
     a, b: (E, 2) edge endpoints in standard coordinates; owner: (E,) index of the cell each
-    edge belongs to. Cells with no edges get zeros.
+    edge belongs to (on its left). right: (E,) the cell on the right of an edge shared by two
+    (-1 if none): it gets the edge's integrals with the opposite sign, so each shared edge is
+    integrated once. Cells with no edges get zeros.
     """
     keep = np.any(a != b, axis=1)
     a, b, owner = a[keep], b[keep], owner[keep]
+    if right is not None:
+        right = right[keep]
     if a.shape[0] == 0:
         return StandardMoments(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3)))
     d, h, ta, tb = edge_geometry(a, b)
-    mass = _mass_terms(h, ta, tb, owner, n)
+    mass = _mass_terms(h, ta, tb, owner, n, right)
 
     gh = normal_pdf(h)
     line = gh * normal_cdf_difference(ta, tb)  # int_edge g(u) g(v) dt
@@ -157,6 +187,6 @@ def standard_moments(
     # Green's theorem (module docstring): int u = oint -g g dv, int v = oint g g du,
     # int u^2 = m + oint -u g g dv, int u v = oint -v g g dv, int v^2 = m + oint v g g du.
     terms = np.stack([-dy * line, dx * line, -dy * line_uv[:, 0], -dy * line_uv[:, 1], dx * line_uv[:, 1]], axis=1)
-    sums = cell_sums(owner, terms, n)
+    sums = two_sided_sums(owner, right, terms, n)
     second = sums[:, 2:5] + mass[:, None] * np.array([1.0, 0.0, 1.0])
     return StandardMoments(mass, sums[:, :2], second)

@@ -141,6 +141,115 @@ def _bisector_intervals(
     return q, w, s_lo, np.where(blocked, -np.inf, s_hi)
 
 
+def _delaunay_edges(
+    sites: NDArray[np.float64],
+) -> (
+    tuple[
+        NDArray[np.intp],
+        NDArray[np.intp],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+    ]
+    | None
+):
+    """The Voronoi edges from qhull's Delaunay triangulation: the bisector of each Delaunay edge
+    between the circumcentres of its two triangles, or from the one to infinity on the hull.
+
+    Same (i, j, q, w, s_lo, s_hi) as ``_bisector_intervals``; None when qhull cannot give a
+    clean triangulation (collinear points, or points it merged), for the general path.
+    """
+    try:
+        tri = Delaunay(sites)
+    except (QhullError, ValueError):
+        return None
+    if tri.coplanar.size:
+        return None
+    simplex, neighbour = tri.simplices, tri.neighbors
+    pa, pb, pc = sites[simplex[:, 0]], sites[simplex[:, 1]], sites[simplex[:, 2]]
+    b, c = pb - pa, pc - pa
+    d = 2.0 * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
+    b2, c2 = np.sum(b * b, axis=1), np.sum(c * c, axis=1)
+    centre = pa + np.stack([c[:, 1] * b2 - b[:, 1] * c2, b[:, 0] * c2 - c[:, 0] * b2], axis=1) / d[:, None]
+    if not np.all(np.isfinite(centre)):
+        return None
+    t_count = simplex.shape[0]
+    tri_of = np.tile(np.arange(t_count), 3)
+    k = np.repeat(np.arange(3), t_count)
+    i = simplex[tri_of, (k + 1) % 3]
+    j = simplex[tri_of, (k + 2) % 3]
+    opposite = simplex[tri_of, k]
+    other = neighbour[tri_of, k]
+    keep = (other == -1) | (tri_of < other)  # each Delaunay edge once
+    i, j, tri_of, opposite, other = i[keep], j[keep], tri_of[keep], opposite[keep], other[keep]
+    pi, pj = sites[i], sites[j]
+    q = 0.5 * (pi + pj)
+    w = (pj - pi)[:, ::-1] * np.array([-1.0, 1.0])
+    w /= np.hypot(w[:, 0], w[:, 1])[:, None]
+    s_here = np.sum((centre[tri_of] - q) * w, axis=1)
+    s_there = np.sum((centre[np.maximum(other, 0)] - q) * w, axis=1)
+    hull = other == -1
+    # On the hull the edge runs from the circumcentre away from the triangle's third vertex.
+    outward_positive = np.sum((sites[opposite] - q) * w, axis=1) < 0
+    s_lo = np.where(hull, np.where(outward_positive, s_here, -np.inf), np.minimum(s_here, s_there))
+    s_hi = np.where(hull, np.where(outward_positive, np.inf, s_here), np.maximum(s_here, s_there))
+    return i.astype(np.intp), j.astype(np.intp), q, w, s_lo, s_hi
+
+
+GRID = 32  # cells a side of the grid that finds the Voronoi edges near the region's boundary
+NEAR_TEST_MIN = 20_000  # Voronoi edges x region edges below which testing them all is quicker
+
+
+def _near_boundary(
+    a: NDArray[np.float64], b: NDArray[np.float64], ra: NDArray[np.float64], re: NDArray[np.float64]
+) -> NDArray[np.intp]:
+    """Indices of the segments a -> b whose bounding box may touch a region edge (ra, ra + re).
+
+    A superset, found on a coarse grid over the region: the grid cells the region edges' boxes
+    cover are marked, and a short segment (its box within 2 x 2 cells) is kept only if one of
+    the cells its box covers is marked. Long segments are always kept.
+    """
+    rb = ra + re
+    lo = np.minimum(ra, rb).min(axis=0)
+    hi = np.maximum(ra, rb).max(axis=0)
+    size = np.maximum((hi - lo) / GRID, 1e-9)
+    marked = np.zeros((GRID + 2, GRID + 2), dtype=bool)  # one cell of margin on each side
+    cell_lo = np.floor((np.minimum(ra, rb) - lo) / size).astype(np.intp) + 1
+    cell_hi = np.floor((np.maximum(ra, rb) - lo) / size).astype(np.intp) + 1
+    np.clip(cell_lo, 0, GRID + 1, out=cell_lo)
+    np.clip(cell_hi, 0, GRID + 1, out=cell_hi)
+    for (x0, y0), (x1, y1) in zip(cell_lo.tolist(), cell_hi.tolist(), strict=True):
+        marked[x0 : x1 + 1, y0 : y1 + 1] = True
+    box_lo = np.floor((np.minimum(a, b) - lo) / size) + 1
+    box_hi = np.floor((np.maximum(a, b) - lo) / size) + 1
+    short = np.all(box_hi - box_lo <= 1, axis=1) & np.all(box_lo >= 0, axis=1) & np.all(box_hi <= GRID + 1, axis=1)
+    x0, y0 = box_lo[:, 0].astype(np.intp), box_lo[:, 1].astype(np.intp)
+    x1, y1 = box_hi[:, 0].astype(np.intp), box_hi[:, 1].astype(np.intp)
+    x0, y0, x1, y1 = (np.clip(v, 0, GRID + 1) for v in (x0, y0, x1, y1))
+    touches = marked[x0, y0] | marked[x1, y0] | marked[x0, y1] | marked[x1, y1]
+    return np.flatnonzero(~short | touches)
+
+
+def _cut(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], row: NDArray[np.intp], at: NDArray[np.float64]
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """Intervals [lo, hi] (one per row) cut at the points ``at`` of rows ``row``: the pieces,
+    as (row, start, end), in order along each row; a row with no cut is one piece."""
+    rows = lo.size
+    cut_rows = np.zeros(rows, dtype=bool)
+    cut_rows[row] = True
+    whole = np.flatnonzero(~cut_rows)
+    cut = np.flatnonzero(cut_rows)
+    all_rows = np.concatenate([cut, row, cut])
+    all_at = np.concatenate([lo[cut], np.clip(at, lo[row], hi[row]), hi[cut]])
+    order = np.lexsort((all_at, all_rows))
+    all_rows, all_at = all_rows[order], all_at[order]
+    same = np.flatnonzero((all_rows[1:] == all_rows[:-1]) & (all_at[1:] > all_at[:-1]))
+    out_row = np.concatenate([whole, all_rows[same]])
+    return out_row, np.concatenate([lo[whole], all_at[same]]), np.concatenate([hi[whole], all_at[same + 1]])
+
+
 def tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellation:
     """The boundary segments of the Voronoi cells of distinct ``sites`` clipped to ``region``."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -164,44 +273,49 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
     crossings = None
 
     if n >= 2:
-        i, j, k, own = _candidate_pairs(local)
-        q, w, s_lo, s_hi = _bisector_intervals(local, i, j, k, own)
+        edges = _delaunay_edges(local) if n > ALL_PAIRS_MAX else None
+        if edges is None:  # small fleets, or points qhull cannot triangulate as they are
+            i, j, k, own = _candidate_pairs(local)
+            q, w, s_lo, s_hi = _bisector_intervals(local, i, j, k, own)
+        else:
+            i, j, q, w, s_lo, s_hi = edges
         # Beyond this distance from q the bisector is outside the region for sure.
         reach = np.hypot(q[:, 0], q[:, 1]) + np.sqrt(np.max(ra[:, 0] ** 2 + ra[:, 1] ** 2)) + 1.0
         s_lo, s_hi = np.maximum(s_lo, -reach), np.minimum(s_hi, reach)
         live = np.flatnonzero(s_lo < s_hi)
         i, j, q, w, s_lo, s_hi = i[live], j[live], q[live], w[live], s_lo[live], s_hi[live]
 
-        # Crossings of each Voronoi edge with each region edge: q + s w = a + tau (b - a).
-        denom = w[:, None, 0] * re[None, :, 1] - w[:, None, 1] * re[None, :, 0]  # (P, R)
-        rx = ra[None, :, 0] - q[:, None, 0]
-        ry = ra[None, :, 1] - q[:, None, 1]
+        # Crossings of each Voronoi edge with each region edge: q + s w = a + tau (b - a); only
+        # the edges that come near the region's boundary can have any.
+        if q.shape[0] * re.shape[0] <= NEAR_TEST_MIN:
+            near = np.arange(q.shape[0])
+        else:
+            near = _near_boundary(q + s_lo[:, None] * w, q + s_hi[:, None] * w, ra, re)
+        qn, wn = q[near], w[near]
+        denom = wn[:, None, 0] * re[None, :, 1] - wn[:, None, 1] * re[None, :, 0]  # (P near, R)
+        rx = ra[None, :, 0] - qn[:, None, 0]
+        ry = ra[None, :, 1] - qn[:, None, 1]
         s_cross = (rx * re[None, :, 1] - ry * re[None, :, 0]) / denom
-        tau = (rx * w[:, None, 1] - ry * w[:, None, 0]) / denom
-        valid = (tau >= 0) & (tau < 1) & (s_cross > s_lo[:, None]) & (s_cross < s_hi[:, None])
-        crossings = (valid, tau)
+        tau = (rx * wn[:, None, 1] - ry * wn[:, None, 0]) / denom
+        valid = (tau >= 0) & (tau < 1) & (s_cross > s_lo[near, None]) & (s_cross < s_hi[near, None])
+        cross_p, cross_r = np.nonzero(valid)
+        cross_s, cross_tau = s_cross[cross_p, cross_r], tau[cross_p, cross_r]
+        cross_p = near[cross_p]
 
         # Voronoi edges: cut at their crossings, keep the pieces whose midpoint is inside.
-        most = int(valid.sum(axis=1).max()) if live.size else 0
-        cuts = np.sort(np.where(valid, s_cross, np.inf), axis=1)[:, :most]
-        breaks = np.concatenate([s_lo[:, None], np.minimum(cuts, s_hi[:, None]), s_hi[:, None]], axis=1)
-        row, col = np.nonzero(breaks[:, 1:] > breaks[:, :-1])
-        s0, s1 = breaks[row, col], breaks[row, col + 1]
+        row, s0, s1 = _cut(s_lo, s_hi, cross_p, cross_s)
         mid = q[row] + (0.5 * (s0 + s1))[:, None] * w[row]
         inside = shapely.contains_xy(region, mid[:, 0] + origin[0], mid[:, 1] + origin[1])
         row, s0, s1 = row[inside], s0[inside], s1[inside]
         va = q[row] + s0[:, None] * w[row]
         vb = q[row] + s1[:, None] * w[row]
         v_left, v_right = i[row], j[row]
+        crossings = (cross_r, cross_tau)
 
     # Region edges: cut where Voronoi edges cross them; each piece belongs to its nearest site.
-    if crossings is not None and crossings[0].any():
-        per_edge, tau_t = crossings[0].T, crossings[1].T  # (R, P)
-        taus = np.sort(np.where(per_edge, tau_t, np.inf), axis=1)[:, : int(per_edge.sum(axis=1).max())]
-        ones = np.ones((re.shape[0], 1))
-        breaks = np.concatenate([0.0 * ones, np.minimum(taus, 1.0), ones], axis=1)
-        edge, col = np.nonzero(breaks[:, 1:] > breaks[:, :-1])
-        t0, t1 = breaks[edge, col], breaks[edge, col + 1]
+    if crossings is not None and crossings[0].size:
+        r_count = re.shape[0]
+        edge, t0, t1 = _cut(np.zeros(r_count), np.ones(r_count), crossings[0], crossings[1])
         pa = ra[edge] + t0[:, None] * re[edge]
         pb = ra[edge] + t1[:, None] * re[edge]
     else:
