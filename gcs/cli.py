@@ -85,6 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
     mav.add_argument("--duration", type=_positive_float, default=20.0, help="seconds flown per size")
     mav.add_argument("--per-endpoint", type=int, default=25, help="vehicles sharing each UDP endpoint")
     mav.add_argument("--json", type=Path, help="write the results here as JSON")
+    cov = bench_sub.add_parser("coverage", help="the coverage engine's speed and accuracy, n = 8 to 2048")
+    cov.add_argument("--n", default="8,32,128,512,2048", help="fleet sizes (comma separated)")
+    cov.add_argument("--polygon", help="'square', a file (GeoJSON or a list of [x, y], metres) or an inline list")
+    cov.add_argument("--sigma", default="30", help="sigma of the Gaussian, m: one number or sx,sy")
+    cov.add_argument("--mean", help="mean of the Gaussian x,y in m (default: the region's centroid)")
+    cov.add_argument("--seed", type=int, default=0, help="seed of the points")
+    cov.add_argument("--json", type=Path, help="write the results here as JSON")
     return parser
 
 
@@ -162,11 +169,30 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.bench == "run":
         return bench_run(args.fleet, args.repeat, args.overrides, args.json)
+    if args.bench == "coverage":
+        from gcs.bench_coverage import bench_coverage
+
+        sizes = _numbers("--n", args.n, int)
+        sigma = _numbers("--sigma", args.sigma, float)
+        mean = _numbers("--mean", args.mean, float) if args.mean else None
+        if not sizes or min(sizes) < 1 or len(sigma) not in (1, 2) or min(sigma) <= 0 or (mean and len(mean) != 2):
+            raise ConfigError(
+                "bench coverage", None, "--n needs sizes >= 1, --sigma one or two positive numbers, --mean x,y"
+            )
+        sx, sy = sigma[0], sigma[-1]
+        return bench_coverage(sizes, args.polygon, (sx, sy), (mean[0], mean[1]) if mean else None, args.seed, args.json)
     try:
         counts = [int(v) for v in args.vehicles.split(",") if v.strip()]
     except ValueError:
         raise ConfigError("--vehicles", None, f"expected sizes like 25,50,100, got {args.vehicles!r}") from None
     return bench_mavlink(counts, args.rate, args.duration, max(1, args.per_endpoint), args.json)
+
+
+def _numbers(option: str, text: str, kind: type) -> list:
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(option, None, f"expected comma-separated numbers, got {text!r}") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

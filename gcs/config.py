@@ -43,17 +43,40 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class RegionFrame(Strict):
+    t: NonNegativeFloat = Field(description="mission time of this outline, s")
+    geojson: str = Field(min_length=1, description="GeoJSON file of the outline (lon/lat), relative to the fleet file")
+
+
 class RegionConfig(Strict):
-    polygon: list[Point] = Field(description="vertices [x, y] in metres, ENU, of D(0)")
+    polygon: list[Point] | None = Field(default=None, description="vertices [x, y] in metres, ENU, of D(0)")
+    geojson: str | None = Field(
+        default=None, description="the flood as a GeoJSON file (lon/lat, holes allowed), relative to the fleet file"
+    )
+    frames: list[RegionFrame] | None = Field(
+        default=None, description="timed GeoJSON outlines, interpolated in time as the flood's motion"
+    )
     vertex_speed: Point = Field(default=[0.0, 1.5], description="[min, max] m/s of each vertex's x and y speed")
     redraw_s: PositiveFloat = Field(default=5.0, description="how long each drawn vertex velocity lasts, s")
 
     @field_validator("polygon")
     @classmethod
-    def _at_least_three(cls, v: list[list[float]]) -> list[list[float]]:
-        if len(v) < 3:
+    def _at_least_three(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is not None and len(v) < 3:
             raise ValueError(f"a polygon needs at least 3 vertices, got {len(v)}")
         return v
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RegionConfig:
+        given = [k for k in ("polygon", "geojson", "frames") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "region: give exactly one of polygon, geojson or frames"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        if self.frames is not None and not self.frames:
+            raise ValueError("region.frames: at least one outline")
+        return self
 
     @field_validator("vertex_speed")
     @classmethod
@@ -389,7 +412,25 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
         key, value = _parse_override(text)
         apply_override(data, key, value, f"{path} (--set {key})")
         keys.append(key)
-    return validate(data, str(path), keys)
+    _resolve_region_files(data, path.parent)
+    config = validate(data, str(path), keys)
+    if config.region.polygon is None:  # GeoJSON outlines: read and checked now, not mid-run
+        from gcs.regions import build_region
+
+        build_region(config, config.run.duration, str(path))
+    return config
+
+
+def _resolve_region_files(data: dict[str, Any], base: Path) -> None:
+    """GeoJSON paths in the region section are relative to the fleet file's directory."""
+    region = data.get("region")
+    if not isinstance(region, dict):
+        return
+    if isinstance(region.get("geojson"), str):
+        region["geojson"] = str(base / Path(region["geojson"]).expanduser())
+    for item in region.get("frames") or []:
+        if isinstance(item, dict) and isinstance(item.get("geojson"), str):
+            item["geojson"] = str(base / Path(item["geojson"]).expanduser())
 
 
 def dump_fleet(config: FleetConfig) -> str:

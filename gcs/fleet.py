@@ -23,7 +23,7 @@ from gcs.control import CentroidMotion, Controller
 from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
-from gcs.coverage.region import MovingPolygon
+from gcs.coverage.region import RegionMotion
 from gcs.vehicles.base import Backend, Flight
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
@@ -81,7 +81,7 @@ class FleetManager:
         backend: Backend,
         controller: Controller,
         scheduler: Scheduler,
-        region: MovingPolygon,
+        region: RegionMotion,
     ) -> None:
         self.config = config
         self.backend = backend

@@ -29,9 +29,9 @@ from gcs.battery import (
 )
 from gcs.config import FleetConfig, dump_fleet
 from gcs.control import make_controller
-from gcs.coverage.region import MovingPolygon
 from gcs.fleet import Event, FleetManager, TickRecord
 from gcs.recording import Recorder
+from gcs.regions import build_region
 from gcs.summary import RunMetrics
 from gcs.vehicles.base import Backend
 
@@ -129,13 +129,7 @@ def run_fleet(
     dt = 1.0 / config.run.rate_hz
     ticks = max(1, round(duration * config.run.rate_hz))
     backend = make_backend(config, options)
-    region = MovingPolygon.random(
-        np.array(config.region.polygon, dtype=float),
-        speed_range=(config.region.vertex_speed[0], config.region.vertex_speed[1]),
-        redraw_s=config.region.redraw_s,
-        horizon_s=duration + config.region.redraw_s,
-        seed=config.run.seed,
-    )
+    region = build_region(config, duration)
     c = config.controller
     controller = make_controller(
         c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain, basis_amplitude=c.basis.amplitude

@@ -8,6 +8,8 @@ the same seed gives the same flood, whatever the control rate or the backend.
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
@@ -42,6 +44,14 @@ def repair(polygon: BaseGeometry) -> tuple[BaseGeometry, bool]:
     if shapely.is_valid(polygon):
         return polygon, False
     return polygonal_part(shapely.make_valid(polygon)), True
+
+
+class RegionMotion(Protocol):
+    """What the fleet manager needs of the flood: D(t), and its outline's velocity at t."""
+
+    def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]: ...
+
+    def boundary_velocity_at(self, t: float) -> BoundaryVelocity | None: ...
 
 
 class MovingPolygon:
