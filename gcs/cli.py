@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, help="seed of the random draws (overrides run.seed)")
     run.add_argument("--quiet", action="store_true", help="print only the summary at the end")
+    run.add_argument(
+        "--viewer", action="store_true", help="also show the run live in the rerun viewer (needs a display)"
+    )
 
     sim = sub.add_parser("sim", help="serve FILE's MAVLink endpoints with mock vehicles, until Ctrl-C")
     sim.add_argument("--fleet", required=True, type=Path, help="the fleet file whose endpoints to serve")
@@ -72,6 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("rrd", type=Path, help="the run's .rrd recording")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
 
+    plot = sub.add_parser("plot", help="figures of a run from its recording: the paper's Fig. 3, or errors")
+    plot.add_argument("recording", type=Path, metavar="RUN.rrd")
+    plot.add_argument("--out", type=Path, help="the PNG to write (default: RUN.png, or RUN-errors.png)")
+    plot.add_argument("--kind", choices=["map", "errors"], default="map", help="map: six panels; errors: curves")
+    plot.add_argument("--at", help="map: the times of the panels, e.g. 0,30,31,60,61,100 (default: key moments)")
+    plot.add_argument("--vs", type=Path, metavar="OTHER.rrd", help="errors: overlay a second run")
     bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
     bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     scenario = bench_sub.add_parser("run", help="wall time of a whole mock run, recording included")
@@ -109,6 +118,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         summary=args.summary,
         quiet=args.quiet,
+        viewer=args.viewer,
         source=str(args.fleet),
     )
     from gcs.vehicles.mavlink.backend import PreflightError
@@ -164,6 +174,36 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from gcs.plot import plot_errors, plot_map
+    from gcs.recording import RecordingError, read_run
+
+    try:  # a clear error for a file that is not a run recording
+        for path in [args.recording] + ([args.vs] if args.vs is not None else []):
+            read_run(path)
+    except RecordingError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.kind == "errors":
+        out = args.out or args.recording.with_name(args.recording.stem + "-errors.png")
+        rms = plot_errors(args.recording, out, args.vs)
+        print(f"gcs plot: {out}  (settled rms: " + ", ".join(f"{k} {v:.4f} m" for k, v in rms.items()) + ")")
+        return EXIT_OK
+    if args.vs is not None:
+        raise ConfigError("--vs", None, "overlays are for --kind errors")
+    at = _numbers("--at", args.at, float) if args.at else None
+    out = args.out or args.recording.with_suffix(".png")
+    panels = plot_map(args.recording, out, at)
+    print(f"gcs plot: {out}")
+    for panel in panels:
+        extra = f", {panel.away} away" if panel.away else ""
+        print(
+            f"  t = {panel.t:7.2f} s  {panel.covering} covering{extra}"
+            + ("  (reconfigured)" if panel.reconfigured else "")
+        )
+    return EXIT_OK
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from gcs.bench import bench_mavlink, bench_run
 
@@ -197,7 +237,7 @@ def _numbers(option: str, text: str, kind: type) -> list:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {"run": _cmd_run, "sim": _cmd_sim, "inspect": _cmd_inspect, "bench": _cmd_bench}
+    handlers = {"run": _cmd_run, "sim": _cmd_sim, "inspect": _cmd_inspect, "bench": _cmd_bench, "plot": _cmd_plot}
     try:
         return handlers[args.command](args)
     except ConfigError as exc:

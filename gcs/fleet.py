@@ -72,6 +72,8 @@ class TickRecord:
     cvt_s: float = 0.0  # wall time of the coverage step
     tick_s: float = 0.0  # wall time of the whole tick (telemetry to setpoints)
     started: float = 0.0  # when the tick began (time.perf_counter): successive ones give the period
+    link_ok: NDArray[np.bool_] | None = None  # (n,) heard within the link timeout
+    modes: tuple[str, ...] = ()  # (n,) the autopilots' flight modes (MAVLink; empty on the mock)
 
 
 class FleetManager:
@@ -264,6 +266,8 @@ class FleetManager:
             cvt_s=cvt_s,
             tick_s=time.perf_counter() - started,
             started=started,
+            link_ok=tel.link_ok,
+            modes=tel.modes,
         )
 
     def _centroid_motion(

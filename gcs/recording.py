@@ -128,11 +128,45 @@ def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
     return _strips(coords, offsets, np.bincount(row_of_strip, minlength=len(rows)))
 
 
+TRAIL_S = 10.0  # seconds of each UAV's past positions the map shows
+
+
+def run_blueprint() -> Any:
+    """The layout every recording opens with: the map on the left (region, cells, density,
+    UAVs with their trails, centroids, USV), and on the right the tracking errors, how many
+    UAVs cover, their states of charge, and the events."""
+    import rerun.blueprint as rrb
+
+    trail = rrb.VisibleTimeRange(
+        "sim_time",
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_S),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(
+                origin="map", name="Map (m, ENU)", overrides={"map/trails": [rrb.VisibleTimeRanges(trail)]}
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="fleet/tracking_error", name="Tracking error |p - c| (m)"),
+                rrb.TimeSeriesView(origin="fleet/covering", name="Covering UAVs"),
+                rrb.TimeSeriesView(origin="fleet/battery", name="State of charge"),
+                rrb.TextLogView(origin="events", name="Events"),
+                row_shares=[3, 1.5, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline="sim_time"),
+        collapse_panels=True,
+    )
+
+
 # Colours: UAVs black, centroids red, the USV blue, the region blue (the paper's Fig. 3).
 UAV_COLOR = (20, 20, 20)
 CENTROID_COLOR = (220, 30, 30)
 USV_COLOR = (30, 90, 220)
 REGION_COLOR = (40, 110, 230)
+DENSITY_COLOR = (120, 160, 230)
 CELL_PALETTE = [  # one colour per UAV's cell (tab10)
     (31, 119, 180),
     (255, 127, 14),
@@ -156,7 +190,15 @@ class _Buffer:
 class Recorder:
     """Writes a run to ``path`` as a rerun recording."""
 
-    def __init__(self, path: str | Path, info: dict[str, Any], config_yaml: str, flush_every: int = 25) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        info: dict[str, Any],
+        config_yaml: str,
+        flush_every: int = 25,
+        sigma: Sequence[float] = (30.0, 30.0),
+        viewer: bool = False,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.ids: list[str] = list(info["uavs"])
@@ -169,7 +211,11 @@ class Recorder:
         self.rec = rr.RecordingStream(
             APPLICATION_ID, recording_id=str(uuid.uuid4()), batcher_config=rr.ChunkBatcherConfig.NEVER()
         )
-        self.rec.save(self.path)
+        if viewer:  # the file and a live viewer, both
+            rr.spawn(connect=False, default_blueprint=run_blueprint(), recording=self.rec)
+            self.rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(), default_blueprint=run_blueprint())
+        else:
+            self.rec.save(self.path, default_blueprint=run_blueprint())
         self.rec.log("run/info", rr.AnyValues(**info, phases=PHASE_NAMES), static=True)
         self.rec.log("run/config", rr.TextDocument(config_yaml, media_type="text/markdown"), static=True)
         # Class id = a UAV's row: its label, and its colour for its cell.
@@ -186,6 +232,11 @@ class Recorder:
         )
         self.rec.log("map/targets", rr.Points2D.from_fields(colors=[CENTROID_COLOR], radii=[2.0]), static=True)
         self.rec.log("map/usv", rr.Points2D.from_fields(colors=[USV_COLOR], radii=[4.0], labels=["USV"]), static=True)
+        # The density: its 1, 2 and 3 sigma ellipses, carried by the USV (a translation per tick).
+        angle = np.linspace(0.0, 2.0 * np.pi, 73)
+        ellipses = [np.stack([k * sigma[0] * np.cos(angle), k * sigma[-1] * np.sin(angle)], axis=1) for k in (1, 2, 3)]
+        self.rec.log("map/density", rr.LineStrips2D(ellipses, colors=[DENSITY_COLOR], radii=[0.3]), static=True)
+        self.rec.log("map/trails", rr.Points2D.from_fields(radii=[0.6]), static=True)
         self.rec.log("fleet/tracking_error", rr.SeriesLines(names=self.ids), static=True)
         self.rec.log("fleet/compute_ms", rr.SeriesLines(names=["tick", "coverage step"]), static=True)
         self.rec.log("fleet/battery", rr.SeriesLines(names=self.ids), static=True)
@@ -238,10 +289,14 @@ class Recorder:
             indexes=times,
             columns=points_columns(targets, np.concatenate(covering), np.array([c.size for c in covering])),
         )
+        usv = np.stack([r.usv for r in records])
+        rec.send_columns("map/usv", indexes=times, columns=points_columns(usv, None, np.ones(rows, int)))
         rec.send_columns(
-            "map/usv",
-            indexes=times,
-            columns=points_columns(np.stack([r.usv for r in records]), None, np.ones(rows, int)),
+            "map/density", indexes=times, columns=rr.Transform3D.columns(translation=np.c_[usv, np.zeros(rows)])
+        )
+        # The UAVs' positions again, drawn over the last seconds (the layout's time range): trails.
+        rec.send_columns(
+            "map/trails", indexes=times, columns=points_columns(positions, np.tile(uav_index, rows), per_row)
         )
 
         state = {
@@ -447,3 +502,55 @@ def read_run(path: str | Path) -> RecordedRun:
         events=[ev for _, ev in sorted(events, key=lambda item: item[0])],
         wall_span_s=span,
     )
+
+
+@dataclass
+class MapFrame:
+    """What the map showed at one tick: region rings, cell segments (with owner rows), UAV
+    positions, targets (with their UAV rows) and the USV."""
+
+    t: float
+    region: list[NDArray[np.float64]] = field(default_factory=list)
+    cells: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    cell_owner: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    uavs: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    targets: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    target_owner: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    usv: NDArray[np.float64] = field(default_factory=lambda: np.full(2, np.nan))
+
+
+def read_maps(path: str | Path, times: Sequence[float]) -> list[MapFrame]:
+    """The map at the recorded ticks nearest to each of ``times`` (one frame each, in order)."""
+    run_t = read_run(path).t
+    picked = [float(run_t[np.argmin(np.abs(run_t - t))]) for t in times]
+    wanted = {round(t, 6): MapFrame(t) for t in picked}
+    for chunk in _stream_chunks(Path(path)):
+        entity = chunk.entity_path
+        if not entity.startswith("/map/"):
+            continue
+        batch = chunk.to_record_batch()
+        if "sim_time" not in batch.schema.names:
+            continue
+        t = _durations_s(batch.column("sim_time"))
+        rows = [(r, wanted[round(float(x), 6)]) for r, x in enumerate(t) if round(float(x), 6) in wanted]
+        if not rows:
+            continue
+        columns = {name.split(":")[-1]: batch.column(name) for name in batch.schema.names if ":" in name}
+        for row, frame in rows:
+            if entity == "/map/region":
+                frame.region = [np.asarray(s, dtype=float) for s in columns["strips"][row].as_py() or []]
+            elif entity == "/map/cells":
+                strips = columns["strips"][row].as_py() or []
+                frame.cells = np.asarray(strips, dtype=float).reshape(-1, 2, 2)
+                frame.cell_owner = np.asarray(columns["class_ids"][row].as_py() or [], dtype=np.intp)
+            elif entity in ("/map/uavs", "/map/targets", "/map/usv"):
+                xy = np.asarray(columns["positions"][row].as_py() or [], dtype=float).reshape(-1, 2)
+                if entity == "/map/uavs":
+                    frame.uavs = xy
+                elif entity == "/map/targets":
+                    frame.targets = xy
+                    ids = columns.get("class_ids")
+                    frame.target_owner = np.asarray(ids[row].as_py() if ids is not None else [], dtype=np.intp)
+                else:
+                    frame.usv = xy[0] if xy.size else frame.usv
+    return [wanted[round(t, 6)] for t in picked]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -30,6 +31,7 @@ from gcs.battery import (
 from gcs.config import FleetConfig, dump_fleet
 from gcs.control import make_controller
 from gcs.fleet import Event, FleetManager, TickRecord
+from gcs.live import RunView
 from gcs.recording import Recorder
 from gcs.regions import build_region
 from gcs.summary import RunMetrics
@@ -47,6 +49,15 @@ class RunOptions:
     summary: Path | None = None
     quiet: bool = False
     source: str = "fleet file"
+    live: bool | None = None  # the live table: None on a terminal only
+    viewer: bool = False  # also stream to a rerun viewer, where there is a display
+
+
+def display_available() -> bool:
+    """Whether a viewer window could open here."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def default_rrd_path(config: FleetConfig, mock: bool) -> Path:
@@ -151,12 +162,26 @@ def run_fleet(
         "gcs_version": __version__,
         "battery_base": json.dumps(battery_base(config)),
     }
-    recorder = Recorder(rrd, info, dump_fleet(config), flush_every=max(1, round(FLUSH_EVERY_S / dt)))
+    viewer = options.viewer and display_available()
+    if options.viewer and not viewer:
+        print(
+            f"gcs: --viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset), so no live viewer;"
+            f" the recording is still written: open it with `rerun {rrd}` where there is one",
+            file=sys.stderr,
+        )
+    recorder = Recorder(
+        rrd,
+        info,
+        dump_fleet(config),
+        flush_every=max(1, round(FLUSH_EVERY_S / dt)),
+        sigma=config.density.sigma,
+        viewer=viewer,
+    )
     metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt)
     events: list[Event] = []
     stop = _Stop()
     interrupted = False
-    progress = _Progress(out, ticks, enabled=not options.quiet)
+    progress = RunView(out, ticks, duration, backend.mode, enabled=not options.quiet, live=options.live)
     started = time.perf_counter()
     try:
         with _signals_to(stop):
@@ -187,7 +212,7 @@ def run_fleet(
                     progress.event(event)
                 if on_tick is not None:
                     on_tick(record)
-                progress.update(k + 1, t)
+                progress.update(k + 1, record)
                 backend.advance_to(t + dt)
             interrupted = interrupted or stop.requested
     finally:
@@ -211,47 +236,6 @@ def run_fleet(
         options.summary.parent.mkdir(parents=True, exist_ok=True)
         options.summary.write_text(json.dumps(summary, indent=2) + "\n")
     return summary, (130 if interrupted else 0)
-
-
-class _Progress:
-    """Event lines and, on a terminal, a one-line progress bar on stderr."""
-
-    def __init__(self, out: TextIO, total: int, enabled: bool) -> None:
-        self.out, self.total, self.enabled = out, total, enabled
-        self.tty = enabled and sys.stderr.isatty()
-        self._last = 0.0
-
-    def note(self, text: str) -> None:
-        """A line of what is going on before the mission (connecting, taking off)."""
-        if self.enabled:
-            self._clear()
-            print(f"  {text}", file=self.out, flush=True)
-
-    def event(self, event: Event) -> None:
-        if self.enabled:
-            self._clear()
-            who = event.uav or "fleet"
-            detail = f"  ({event.detail})" if event.detail else ""
-            print(f"  t={event.t:7.2f}s  {who:<8} {event.kind}{detail}", file=self.out, flush=True)
-
-    def update(self, done: int, t: float) -> None:
-        if not self.tty:
-            return
-        now = time.perf_counter()
-        if now - self._last < 0.1 and done < self.total:
-            return
-        self._last = now
-        width = 30
-        filled = int(width * done / self.total)
-        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] t={t:6.1f}s {100 * done / self.total:5.1f}%")
-        sys.stderr.flush()
-
-    def _clear(self) -> None:
-        if self.tty:
-            sys.stderr.write("\r" + " " * 60 + "\r")
-
-    def done(self) -> None:
-        self._clear()
 
 
 def format_summary(summary: dict[str, Any]) -> str:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -20,3 +23,40 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture
 def fleet_file() -> Path:
     return ROOT / "fleet.yaml"
+
+
+@pytest.fixture(scope="session")
+def paper_runs(tmp_path_factory):
+    """The paper's case (fleet.yaml) flown once per controller for the whole session."""
+    from gcs.config import load_fleet
+    from gcs.runner import RunOptions, run_fleet
+
+    out = tmp_path_factory.mktemp("paper")
+    runs = {}
+    for kind in ("fatii", "proportional"):
+        config = load_fleet(ROOT / "fleet.yaml", [f"controller.kind={kind}"])
+        rrd, summary_path = out / f"{kind}.rrd", out / f"{kind}.json"
+        summary, status = run_fleet(
+            config, RunOptions(mock=True, rrd=rrd, summary=summary_path, quiet=True), out=io.StringIO()
+        )
+        assert status == 0
+        runs[kind] = (summary, rrd, summary_path)
+    return runs
+
+
+@pytest.fixture(scope="session", autouse=True)
+def every_recording_verifies(tmp_path_factory):
+    """After the session: ``rerun rrd verify`` accepts every recording the tests wrote.
+
+    Left out: the files tests damage on purpose (named ``broken-*.rrd``: a run killed with -9, a
+    file cut mid-message, one that is not a recording), to check that gcs reads or rejects them.
+    """
+    yield
+    base = tmp_path_factory.getbasetemp()
+    recordings = sorted(p for p in base.rglob("*.rrd") if not p.name.startswith("broken-"))
+    if not recordings:
+        return
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    cmd = [sys.executable, "-m", "rerun", "rrd", "verify", *map(str, recordings)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
+    assert proc.returncode == 0, f"rerun rrd verify rejected a recording:\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}"

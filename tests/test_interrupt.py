@@ -18,8 +18,8 @@ from gcs.recording import read_run
 TIMEOUT_S = 120
 
 
-def start_long_run(fleet_file: Path, tmp_path: Path) -> tuple[subprocess.Popen[str], Path, Path]:
-    rrd, summary = tmp_path / "run.rrd", tmp_path / "summary.json"
+def start_long_run(fleet_file: Path, tmp_path: Path, name: str = "run.rrd") -> tuple[subprocess.Popen[str], Path, Path]:
+    rrd, summary = tmp_path / name, tmp_path / "summary.json"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -82,7 +82,7 @@ def test_a_signal_writes_the_summary_and_the_recording_whole_and_exits_130(fleet
 
 
 def test_after_kill_9_the_recording_is_readable_up_to_its_last_flush(fleet_file, tmp_path):
-    proc, rrd, summary = start_long_run(fleet_file, tmp_path)
+    proc, rrd, summary = start_long_run(fleet_file, tmp_path, "broken-killed.rrd")  # cut: left out of rrd verify
     wait_for_line(proc, "leave")
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=TIMEOUT_S)

@@ -37,7 +37,7 @@ def test_every_tick_has_its_state_in_the_recording(short_run):
 def test_a_recording_cut_mid_message_is_read_up_to_the_cut(short_run, tmp_path):
     rrd, _ = short_run
     data = rrd.read_bytes()
-    cut = tmp_path / "cut.rrd"
+    cut = tmp_path / "broken-cut.rrd"
     cut.write_bytes(data[: int(len(data) * 0.6)])
     run = read_run(cut)
     assert 0 < run.t.size < 300
@@ -45,7 +45,7 @@ def test_a_recording_cut_mid_message_is_read_up_to_the_cut(short_run, tmp_path):
 
 
 def test_a_file_that_is_not_a_recording_is_refused(tmp_path):
-    junk = tmp_path / "junk.rrd"
+    junk = tmp_path / "broken-junk.rrd"
     junk.write_bytes(b"not a recording at all")
     with pytest.raises(RecordingError):
         read_run(junk)

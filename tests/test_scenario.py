@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import io
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,24 +11,6 @@ import shapely
 from gcs.config import load_fleet
 from gcs.coverage.region import MovingPolygon
 from gcs.inspection import inspect_recording
-from gcs.runner import RunOptions, run_fleet
-
-
-@pytest.fixture(scope="module")
-def paper_runs(tmp_path_factory):
-    """Both controllers on fleet.yaml, each run once for the whole module."""
-    root = Path(__file__).resolve().parents[1]
-    out = tmp_path_factory.mktemp("paper")
-    runs = {}
-    for kind in ("fatii", "proportional"):
-        config = load_fleet(root / "fleet.yaml", [f"controller.kind={kind}"])
-        rrd, summary_path = out / f"{kind}.rrd", out / f"{kind}.json"
-        summary, status = run_fleet(
-            config, RunOptions(mock=True, rrd=rrd, summary=summary_path, quiet=True), out=io.StringIO()
-        )
-        assert status == 0
-        runs[kind] = (summary, rrd, summary_path)
-    return runs
 
 
 def test_fatii_converges_through_both_reconfigurations(paper_runs):

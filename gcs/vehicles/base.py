@@ -49,10 +49,12 @@ class FleetTelemetry:
     flight: NDArray[np.int_]  # (n,) Flight codes
     battery: NDArray[np.float64]  # (n,) NaN where unknown
     link_ok: NDArray[np.bool_]  # (n,)
+    modes: tuple[str, ...] = ()  # (n,) the autopilot's flight mode names ("" for the mock)
 
     @classmethod
     def of(cls, reports: list[UavTelemetry]) -> FleetTelemetry:
         return cls(
+            modes=tuple(r.mode for r in reports),
             position=np.array([r.position for r in reports], dtype=float).reshape(-1, 2),
             velocity=np.array([r.velocity for r in reports], dtype=float).reshape(-1, 2),
             altitude=np.array([r.altitude for r in reports], dtype=float),

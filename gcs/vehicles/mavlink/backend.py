@@ -139,6 +139,7 @@ class MavlinkBackend(Backend):
             flight=np.array([int(v.flight) for v in vehicles]),
             battery=np.array([v.battery for v in vehicles]),
             link_ok=np.array([v.link_ok(now) for v in vehicles]),
+            modes=tuple(v.mode for v in vehicles),
         )
 
     def usv(self) -> UsvTelemetry:
