@@ -129,6 +129,7 @@ def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
 
 
 TRAIL_S = 10.0  # seconds of each UAV's past positions the map shows
+TRAIL_EVERY = 5  # ticks between two trail points (and two moves of the density's ellipses)
 
 
 def run_blueprint() -> Any:
@@ -149,7 +150,9 @@ def run_blueprint() -> Any:
             ),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="fleet/tracking_error", name="Tracking error |p - c| (m)"),
-                rrb.TimeSeriesView(origin="fleet/covering", name="Covering UAVs"),
+                rrb.TimeSeriesView(
+                    origin="fleet", contents=["fleet/covering", "fleet/airborne"], name="UAVs covering, airborne"
+                ),
                 rrb.TimeSeriesView(origin="fleet/battery", name="State of charge"),
                 rrb.TextLogView(origin="events", name="Events"),
                 row_shares=[3, 1.5, 2, 2],
@@ -240,6 +243,8 @@ class Recorder:
         self.rec.log("fleet/tracking_error", rr.SeriesLines(names=self.ids), static=True)
         self.rec.log("fleet/compute_ms", rr.SeriesLines(names=["tick", "coverage step"]), static=True)
         self.rec.log("fleet/battery", rr.SeriesLines(names=self.ids), static=True)
+        self.rec.log("fleet/covering", rr.SeriesLines(names=["covering"]), static=True)
+        self.rec.log("fleet/airborne", rr.SeriesLines(names=["airborne"]), static=True)
         self.rec.flush()
 
     def add_tick(self, record: TickRecord) -> None:
@@ -291,13 +296,25 @@ class Recorder:
         )
         usv = np.stack([r.usv for r in records])
         rec.send_columns("map/usv", indexes=times, columns=points_columns(usv, None, np.ones(rows, int)))
-        rec.send_columns(
-            "map/density", indexes=times, columns=rr.Transform3D.columns(translation=np.c_[usv, np.zeros(rows)])
-        )
-        # The UAVs' positions again, drawn over the last seconds (the layout's time range): trails.
-        rec.send_columns(
-            "map/trails", indexes=times, columns=points_columns(positions, np.tile(uav_index, rows), per_row)
-        )
+        # The density's ellipses and the trails need no more than a few updates a second.
+        few = np.flatnonzero(np.asarray(buf.tick) % TRAIL_EVERY == 0)
+        if few.size:
+            few_times = [
+                rr.TimeColumn("sim_time", duration=np.asarray(buf.t)[few]),
+                rr.TimeColumn("tick", sequence=np.asarray(buf.tick)[few]),
+            ]
+            rec.send_columns(
+                "map/density",
+                indexes=few_times,
+                columns=rr.Transform3D.columns(translation=np.c_[usv[few], np.zeros(few.size)]),
+            )
+            # The UAVs' positions again, drawn over the last seconds (the layout's time range): trails.
+            trail = positions.reshape(rows, n, 2)[few].reshape(-1, 2)
+            rec.send_columns(
+                "map/trails",
+                indexes=few_times,
+                columns=points_columns(trail, np.tile(uav_index, few.size), np.full(few.size, n)),
+            )
 
         state = {
             "x": positions[:, 0],
@@ -322,6 +339,11 @@ class Recorder:
             "fleet/covering",
             indexes=times,
             columns=[scalars_column(np.array([r.covering.sum() for r in records], float))],
+        )
+        rec.send_columns(
+            "fleet/airborne",
+            indexes=times,
+            columns=[scalars_column(np.array([r.airborne.sum() for r in records], float))],
         )
         rec.send_columns("fleet/battery", indexes=times, columns=[scalars_column(np.stack([r.soc for r in records]))])
         timing = np.array([[r.tick_s, r.cvt_s] for r in records]) * 1e3

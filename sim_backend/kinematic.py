@@ -125,7 +125,11 @@ class KinematicFleet:
         speed = np.hypot(self.velocity[:, 0], self.velocity[:, 1])
         used = self.power.energy_wh(dt, speed) / self.power.capacity_wh
         self.soc = np.where(airborne, np.maximum(0.0, self.soc - used), self.soc)
-        self.on_pad = self._pads.allocate(self.aboard & ~airborne, self.soc, touched_down)
+        landed_aboard = self.aboard & ~airborne
+        if landed_aboard.any() or self._pads.holders or self._pads.queue:
+            self.on_pad = self._pads.allocate(landed_aboard, self.soc, touched_down)
+        elif self.on_pad.any():  # the last one took off
+            self.on_pad = np.zeros_like(self.on_pad)
         charging = self.on_pad
         self._on_pad_s = np.where(charging, self._on_pad_s + dt, 0.0)
         if not charging.any():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -76,3 +77,28 @@ def test_the_command_line(paper_runs, tmp_path):
         check=False,
     )
     assert bad.returncode == 2 and "no such file" in bad.stderr
+
+
+def test_every_recording_opens_on_its_layout(paper_runs):
+    """The blueprint travels in the .rrd: a map and the time series and the event log."""
+    _, rrd, _ = paper_runs["fatii"]
+    printed = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "print", "-vvv", str(rrd)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+    ).stdout
+    views = {
+        (kind, origin)
+        for kind, origin in (
+            ("[2D]", "[map]"),
+            ("[TimeSeries]", "[fleet/tracking_error]"),
+            ("[TimeSeries]", "[fleet]"),
+            ("[TimeSeries]", "[fleet/battery]"),
+            ("[TextLog]", "[events]"),
+        )
+        if any(kind in line and origin in line for line in printed.splitlines())
+    }
+    assert len(views) == 5, views
