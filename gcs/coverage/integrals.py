@@ -89,27 +89,22 @@ def edge_geometry(
     return d, h, ta, ta + length
 
 
-def _mass_terms(
-    h: NDArray[np.float64],
-    ta: NDArray[np.float64],
-    tb: NDArray[np.float64],
-    owner: NDArray[np.intp],
-    n: int,
-    right: NDArray[np.intp] | None = None,
-) -> NDArray[np.float64]:
-    """Mass of each cell from the radial-flux form (module docstring)."""
+def _mass_terms(h: NDArray[np.float64], ta: NDArray[np.float64], tb: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per edge, the radial-flux form's pieces (module docstring): (E, 3) columns [the smooth
+    integral, the angle subtended by its far pieces, how many of its pieces are near]."""
     length = tb - ta
     pieces = np.ceil(length * (1.0 / PIECE_LENGTH)).astype(np.intp)
     np.maximum(pieces, 1, out=pieces)
-    if pieces.size == int(pieces.sum()):  # every edge is one piece (small cells): no bookkeeping
-        t0, step, hp, owner_of_piece, right_of_piece = ta, length, h, owner, right
+    split = pieces.size != int(pieces.sum())
+    if not split:  # every edge is one piece (small cells): no bookkeeping
+        t0, step, hp = ta, length, h
     else:
         edge_of_piece = np.repeat(np.arange(h.size), pieces)
-        k = np.arange(edge_of_piece.size) - (np.cumsum(pieces) - pieces)[edge_of_piece]
+        first = np.cumsum(pieces) - pieces
+        k = np.arange(edge_of_piece.size) - first[edge_of_piece]
         step = (length / pieces)[edge_of_piece]
         t0 = ta[edge_of_piece] + k * step
-        hp, owner_of_piece = h[edge_of_piece], owner[edge_of_piece]
-        right_of_piece = None if right is None else right[edge_of_piece]
+        hp = h[edge_of_piece]
     t1 = t0 + step
     # A piece is near when it passes within NEAR_RADIUS of the mean: then the smooth form.
     closest = np.minimum(np.maximum(0.0, t0), t1)
@@ -126,11 +121,14 @@ def _mass_terms(
     # angle the piece subtends at the mean (a far piece never contains the mean, so no branch
     # cut is crossed). arctan2 keeps h = 0 (a far piece on a line through the mean) at 0.
     angle = np.arctan2(step * hp, hp * hp + t0 * t1) * ~near  # = atan(t1/h) - atan(t0/h)
-
     terms = np.stack([piece_integral, angle, near], axis=1)
-    integral, winding, near_count = two_sided_sums(owner_of_piece, right_of_piece, terms, n, unsigned=2).T
-    winding = winding * (0.5 / np.pi)
-    return integral + np.where(near_count > 0, winding, np.rint(winding))
+    return np.add.reduceat(terms, first, axis=0) if split else terms
+
+
+def _cell_mass(integral: NDArray[np.float64], angle: NDArray[np.float64], near: NDArray[np.float64]):
+    """A cell's mass from its edges' sums: with no near piece, the winding number is exact."""
+    winding = angle * (0.5 / np.pi)
+    return integral + np.where(near > 0, winding, np.rint(winding))
 
 
 def cell_sums(owner: NDArray[np.intp], weights: NDArray[np.float64], n: int) -> NDArray[np.float64]:
@@ -170,13 +168,14 @@ def standard_moments(
     integrated once. Cells with no edges get zeros.
     """
     keep = np.any(a != b, axis=1)
-    a, b, owner = a[keep], b[keep], owner[keep]
-    if right is not None:
-        right = right[keep]
+    if not keep.all():
+        a, b, owner = a[keep], b[keep], owner[keep]
+        if right is not None:
+            right = right[keep]
     if a.shape[0] == 0:
         return StandardMoments(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3)))
     d, h, ta, tb = edge_geometry(a, b)
-    mass = _mass_terms(h, ta, tb, owner, n, right)
+    mass_terms = _mass_terms(h, ta, tb)
 
     gh = normal_pdf(h)
     line = gh * normal_cdf_difference(ta, tb)  # int_edge g(u) g(v) dt
@@ -186,7 +185,10 @@ def standard_moments(
     dx, dy = d[:, 0], d[:, 1]
     # Green's theorem (module docstring): int u = oint -g g dv, int v = oint g g du,
     # int u^2 = m + oint -u g g dv, int u v = oint -v g g dv, int v^2 = m + oint v g g du.
-    terms = np.stack([-dy * line, dx * line, -dy * line_uv[:, 0], -dy * line_uv[:, 1], dx * line_uv[:, 1]], axis=1)
-    sums = two_sided_sums(owner, right, terms, n)
+    terms = np.column_stack(
+        [-dy * line, dx * line, -dy * line_uv[:, 0], -dy * line_uv[:, 1], dx * line_uv[:, 1], mass_terms]
+    )
+    sums = two_sided_sums(owner, right, terms, n, unsigned=7)  # one scatter for every moment
+    mass = _cell_mass(sums[:, 5], sums[:, 6], sums[:, 7])
     second = sums[:, 2:5] + mass[:, None] * np.array([1.0, 0.0, 1.0])
     return StandardMoments(mass, sums[:, :2], second)
