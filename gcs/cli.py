@@ -221,10 +221,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             )
         sx, sy = sigma[0], sigma[-1]
         return bench_coverage(sizes, args.polygon, (sx, sy), (mean[0], mean[1]) if mean else None, args.seed, args.json)
-    try:
-        counts = [int(v) for v in args.vehicles.split(",") if v.strip()]
-    except ValueError:
-        raise ConfigError("--vehicles", None, f"expected sizes like 25,50,100, got {args.vehicles!r}") from None
+    counts = _numbers("--vehicles", args.vehicles, int)
     return bench_mavlink(counts, args.rate, args.duration, max(1, args.per_endpoint), args.json)
 
 

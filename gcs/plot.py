@@ -88,24 +88,13 @@ def _sigma(run: RecordedRun, config: dict) -> tuple[float, float]:
     return float(sigma[0]), float(sigma[-1])
 
 
-def _run_config(path: Path) -> dict:
-    from rerun.chunk import RrdReader
-
-    for chunk in RrdReader(path).stream():
-        if chunk.entity_path == "/run/config":
-            batch = chunk.to_record_batch()
-            text = batch.column("TextDocument:text")[0].as_py()
-            return yaml.safe_load(text[0] if isinstance(text, list) else text) or {}
-    return {}
-
-
 def plot_map(path: str | Path, out: str | Path, at: Sequence[float] | None = None) -> list[Panel]:
     """The six-panel figure of a run; returns what each panel shows."""
     path = Path(path)
     run = read_run(path)
     moments = list(at) if at else key_moments(run)
-    frames = read_maps(path, moments)
-    config = _run_config(path)
+    frames = read_maps(path, moments, run)
+    config = yaml.safe_load(run.config) if run.config else {}
     sx, sy = _sigma(run, config)
     changes = reconfigurations(run)
     settle = float(run.info.get("settle_s", 5.0))

@@ -396,6 +396,7 @@ class RecordedRun:
     coverage_cost: NDArray[np.float64]  # (ticks,)
     events: list[Event]
     wall_span_s: float  # wall-clock span of the log, for runs that never wrote their end
+    config: str = ""  # the effective fleet file (run/config), YAML
 
 
 def _first(values: pa.Array) -> Any:
@@ -466,6 +467,7 @@ def read_run(path: str | Path) -> RecordedRun:
     state_t: list[NDArray[np.float64]] = []
     events: list[tuple[float, Event]] = []
     log_times: list[int] = []
+    config = ""
     for chunk in _stream_chunks(path):
         entity = chunk.entity_path
         batch = chunk.to_record_batch()
@@ -476,6 +478,9 @@ def read_run(path: str | Path) -> RecordedRun:
                 log_times += [int(lt.min()), int(lt.max())]
         if entity == "/run/info":
             info = {name: _first(batch.column(name)) for name in names if not name.startswith("rerun.")}
+        elif entity == "/run/config":
+            text = batch.column("TextDocument:text")[0].as_py()
+            config = text[0] if isinstance(text, list) else str(text)
         elif entity == "/run/end":
             end = {name: _first(batch.column(name)) for name in names if not name.startswith("rerun.")}
         elif entity == "/fleet/state":
@@ -523,6 +528,7 @@ def read_run(path: str | Path) -> RecordedRun:
         coverage_cost=cost,
         events=[ev for _, ev in sorted(events, key=lambda item: item[0])],
         wall_span_s=span,
+        config=config,
     )
 
 
@@ -541,9 +547,10 @@ class MapFrame:
     usv: NDArray[np.float64] = field(default_factory=lambda: np.full(2, np.nan))
 
 
-def read_maps(path: str | Path, times: Sequence[float]) -> list[MapFrame]:
-    """The map at the recorded ticks nearest to each of ``times`` (one frame each, in order)."""
-    run_t = read_run(path).t
+def read_maps(path: str | Path, times: Sequence[float], run: RecordedRun | None = None) -> list[MapFrame]:
+    """The map at the recorded ticks nearest to each of ``times`` (one frame each, in order);
+    ``run``: the same file's ``read_run``, if already read."""
+    run_t = (run or read_run(path)).t
     picked = [float(run_t[np.argmin(np.abs(run_t - t))]) for t in times]
     wanted = {round(t, 6): MapFrame(t) for t in picked}
     for chunk in _stream_chunks(Path(path)):

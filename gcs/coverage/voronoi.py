@@ -129,12 +129,14 @@ def _bisector_intervals(
     q = 0.5 * (pi + pj)
     w = (pj - pi)[:, ::-1] * np.array([-1.0, 1.0])  # p_j - p_i turned by +90 degrees
     w /= np.hypot(w[:, 0], w[:, 1])[:, None]
-    pk = sites[k]  # (P, K, 2)
-    to_i = pk - pi[:, None, :]
-    to_j = pk - pj[:, None, :]
+    if k.shape[1] == sites.shape[0] and k.shape[1] <= ALL_PAIRS_MAX:  # every site a candidate: no gather
+        kx, ky = sites[None, :, 0], sites[None, :, 1]
+    else:
+        kx, ky = sites[k, 0], sites[k, 1]  # (P, K)
+    to_ix, to_iy = kx - pi[:, 0, None], ky - pi[:, 1, None]
     # |x - p_i|^2 <= |x - p_k|^2 on x = q + s w  <=>  alpha s <= beta, with:
-    alpha = 2.0 * (to_i[..., 0] * w[:, None, 0] + to_i[..., 1] * w[:, None, 1])
-    beta = to_i[..., 0] * to_j[..., 0] + to_i[..., 1] * to_j[..., 1]
+    alpha = 2.0 * (to_ix * w[:, 0, None] + to_iy * w[:, 1, None])
+    beta = to_ix * (kx - pj[:, 0, None]) + to_iy * (ky - pj[:, 1, None])
     # i and j themselves bound nothing (their alpha is 0 only up to rounding).
     alpha = np.where(own, 0.0, alpha)
     bound = beta / alpha
