@@ -9,7 +9,6 @@ log): one plain line per event and per preflight step, nothing redrawn.
 
 from __future__ import annotations
 
-import sys
 import time
 from collections import deque
 from typing import TextIO
@@ -124,7 +123,3 @@ class RunView:
         if self._live is not None:
             self._live.stop()
             self._live = None
-
-
-def stdout_is_terminal() -> bool:
-    return sys.stdout.isatty()

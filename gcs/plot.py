@@ -83,7 +83,7 @@ def key_moments(run: RecordedRun, panels: int = PANELS) -> list[float]:
     return moments
 
 
-def _sigma(run: RecordedRun, config: dict) -> tuple[float, float]:
+def _sigma(config: dict) -> tuple[float, float]:
     sigma = (config.get("density") or {}).get("sigma", [30.0, 30.0])
     return float(sigma[0]), float(sigma[-1])
 
@@ -95,7 +95,7 @@ def plot_map(path: str | Path, out: str | Path, at: Sequence[float] | None = Non
     moments = list(at) if at else key_moments(run)
     frames = read_maps(path, moments, run)
     config = yaml.safe_load(run.config) if run.config else {}
-    sx, sy = _sigma(run, config)
+    sx, sy = _sigma(config)
     changes = reconfigurations(run)
     settle = float(run.info.get("settle_s", 5.0))
     ids = list(run.info["uavs"])

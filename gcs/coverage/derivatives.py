@@ -67,7 +67,9 @@ class SegmentMoments:
     ed: NDArray[np.float64]
     normal: NDArray[np.float64]
 
-    def weighted(self, origin: NDArray[np.float64], alpha: NDArray[np.float64], beta: NDArray[np.float64]):
+    def weighted(
+        self, origin: NDArray[np.float64], alpha: NDArray[np.float64], beta: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """int_seg phi (x - origin) (alpha + beta t) ds, (S, 2); origin relative to the mean."""
         y = self.y0 - origin
         w0 = alpha * self.t0 + beta * self.t1
