@@ -62,6 +62,9 @@ run:
 
 mock:
   substeps: 10
+
+sim:
+  vehicle: ideal           # the paper's kinematics, p' = u (arducopter, px4: docs/sitl.md)
   climb_rate: 10.0
   descent_rate: 10.0
 

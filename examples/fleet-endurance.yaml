@@ -54,6 +54,9 @@ run:
 
 mock:
   substeps: 4
+
+sim:
+  vehicle: ideal
   climb_rate: 3.0
   descent_rate: 2.0
 

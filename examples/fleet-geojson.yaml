@@ -47,6 +47,9 @@ run:
 
 mock:
   substeps: 10
+
+sim:
+  vehicle: ideal
   climb_rate: 10.0
   descent_rate: 10.0
 

@@ -60,12 +60,8 @@ mavlink:
 
 origin: {lat: -35.363261, lon: 149.165230, alt: 584.0}   # ArduPilot SITL's home (CMAC)
 
-sim:                       # SITL-like (the defaults, written out)
-  velocity_tau_s: 0.6
-  dead_time_s: 0.1
-  max_speed: 12.0
-  climb_rate: 1.2
-  descent_rate: 1.0
+sim:                       # vehicles that answer setpoints as the autopilots do (docs/sitl.md)
+  vehicle: arducopter      # fitted to ArduCopter SITL; the PX4 UAVs below take the px4 profile
   fast: false
 
 uavs:
@@ -73,7 +69,7 @@ uavs:
   - {id: uav2, start: [130, 70], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14662", sysid: 2}
   - {id: uav3, start: [200, 90], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14663", sysid: 3}
   - {id: uav4, start: [270, 120], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14664", sysid: 4}
-  - {id: uav5, start: [90, 190], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 5}
-  - {id: uav6, start: [160, 230], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 6}
-  - {id: uav7, start: [230, 200], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 7}
-  - {id: uav8, start: [300, 180], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 8}
+  - {id: uav5, start: [90, 190], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 5, vehicle: px4}
+  - {id: uav6, start: [160, 230], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 6, vehicle: px4}
+  - {id: uav7, start: [230, 200], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 7, vehicle: px4}
+  - {id: uav8, start: [300, 180], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 8, vehicle: px4}

@@ -74,8 +74,6 @@ run:
 
 mock:
   substeps: 10
-  climb_rate: 10.0
-  descent_rate: 10.0
 
 uav_defaults:
   max_speed: 60.0
@@ -86,9 +84,8 @@ mavlink:
 
 origin: {lat: -35.363261, lon: 149.165230, alt: 584.0}   # ArduPilot SITL's home (CMAC)
 
-sim:                       # the mock vehicles of `gcs sim`
-  velocity_tau_s: 0.0      # ideal velocity response
-  dead_time_s: 0.0
+sim:                       # the simulated vehicles (--mock, and the mock vehicles of `gcs sim`)
+  vehicle: ideal           # p' = u: the paper's kinematics
   max_speed: 80.0          # above the 60 m/s command cap
   fast: true               # no 40 s wait for the EKF
   climb_rate: 10.0

@@ -113,7 +113,7 @@ def _mavlink_fleet(n: int, rate_hz: float, duration: float, per_endpoint: int) -
         "controller": {"kind": "proportional", "k": 0.5},
         "run": {"duration": duration, "rate_hz": rate_hz},
         "mavlink": {"telemetry_hz": rate_hz, "ready_timeout_s": 120.0},
-        "sim": {"velocity_tau_s": 0.0, "dead_time_s": 0.0, "fast": True, "climb_rate": 20.0, "physics_hz": rate_hz},
+        "sim": {"vehicle": "ideal", "fast": True, "climb_rate": 20.0, "physics_hz": rate_hz},
         "uav_defaults": {"max_speed": 5.0},
         "uavs": uavs,
     }

@@ -25,6 +25,7 @@ from pydantic import (
 )
 
 from gcs.control import CONTROLLER_KINDS
+from sim_backend.profiles import PROFILE_NAMES
 
 
 class ConfigError(Exception):
@@ -37,6 +38,7 @@ class ConfigError(Exception):
 
 
 Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+VehicleKind = Literal[PROFILE_NAMES]  # type: ignore[valid-type]
 
 
 class Strict(BaseModel):
@@ -162,6 +164,9 @@ class TransitConfig(Strict):
     speed: PositiveFloat = Field(default=10.0, description="speed of a UAV flying to the USV, m/s")
     land_radius: PositiveFloat = Field(default=1.0, description="horizontal distance to the USV to start landing, m")
     descent_rate: PositiveFloat = Field(default=1.5, description="descent onto the USV under gcs's control, m/s")
+    landing_timeout_s: PositiveFloat = Field(
+        default=120.0, description="a landing not done this long after it began: an event, the UAV unavailable"
+    )
 
 
 class RunConfig(Strict):
@@ -172,9 +177,18 @@ class RunConfig(Strict):
 
 
 class MockConfig(Strict):
-    substeps: PositiveInt = Field(default=10, description="plant integration steps per control tick")
-    climb_rate: PositiveFloat = Field(default=5.0, description="take-off climb rate, m/s")
-    descent_rate: PositiveFloat = Field(default=5.0, description="landing descent rate, m/s")
+    substeps: PositiveInt = Field(
+        default=10, description="midpoint steps per control tick for the wind of ideal vehicles"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for key in ("climb_rate", "descent_rate"):
+                if key in data:
+                    raise ValueError(f"mock.{key}: moved to sim.{key} (both mocks share one plant now)")
+        return data
 
 
 class OriginConfig(Strict):
@@ -197,20 +211,25 @@ class MavlinkConfig(Strict):
 
 
 class SimConfig(Strict):
-    """How the MAVLink mock vehicles of ``gcs sim`` behave (defaults: as ArduPilot SITL was seen to)."""
+    """How the simulated vehicles behave, in ``gcs run --mock`` and in ``gcs sim`` alike."""
 
-    velocity_tau_s: NonNegativeFloat = Field(default=0.6, description="first-order velocity response; 0: ideal")
-    dead_time_s: NonNegativeFloat = Field(default=0.1, description="delay before a setpoint takes effect")
-    max_speed: PositiveFloat = Field(default=15.0, description="the vehicles' own speed limit, m/s")
-    physics_hz: PositiveFloat = Field(default=200.0, description="integration rate of the mock vehicles")
+    vehicle: VehicleKind = Field(
+        default="ideal",
+        description="vehicle profile: ideal (p' = u), arducopter (fitted to SITL), px4 (PX4 defaults, not measured)",
+    )
+    max_speed: PositiveFloat | None = Field(
+        default=None, description="the vehicles' own speed limit, m/s; default: the profile's"
+    )
+    physics_hz: PositiveFloat = Field(
+        default=100.0, description="integration rate of vehicles with a profile's dynamics"
+    )
     heartbeat_after_s: NonNegativeFloat = Field(default=1.0, description="silence after start")
     arming_after_s: NonNegativeFloat = Field(default=20.0, description="arming refused before this")
     gps_after_s: NonNegativeFloat = Field(default=39.0, description="no position (and no GUIDED) before this")
     fast: bool = Field(default=False, description="shorten the three waits above to a second, for tests")
-    climb_rate: PositiveFloat = Field(default=1.2, description="take-off climb, m/s (10 m in about 9 s)")
-    descent_rate: PositiveFloat = Field(default=1.0, description="LAND descent, m/s")
+    climb_rate: PositiveFloat | None = Field(default=None, description="take-off climb, m/s; default: the profile's")
+    descent_rate: PositiveFloat | None = Field(default=None, description="LAND descent, m/s; default: the profile's")
     guided_timeout_s: PositiveFloat = Field(default=3.0, description="ArduPilot: no setpoint this long, then brake")
-    brake_s: PositiveFloat = Field(default=1.5, description="ArduPilot: time to brake to a hold")
     offboard_loss_s: PositiveFloat = Field(default=1.0, description="PX4: no setpoint this long, then failsafe to Hold")
 
 
@@ -228,6 +247,7 @@ class UavConfig(Strict):
     autopilot: Literal["ardupilot", "px4"] | None = None
     altitude: PositiveFloat | None = None
     max_speed: PositiveFloat | None = None
+    vehicle: VehicleKind | None = Field(default=None, description="this UAV's vehicle profile; default: sim.vehicle")
     soc: float | None = Field(default=None, gt=0, le=1, description="mock: state of charge at the start")
 
 
@@ -295,6 +315,10 @@ class FleetConfig(Strict):
     def uav_autopilot(self, index: int) -> str:
         uav = self.uavs[index]
         return uav.autopilot or self.uav_defaults.autopilot
+
+    def uav_vehicle(self, index: int) -> str:
+        """The vehicle profile's name of UAV ``index`` (its own, or the fleet's ``sim.vehicle``)."""
+        return self.uavs[index].vehicle or self.sim.vehicle
 
     def uav_max_speed(self, index: int) -> float:
         uav = self.uavs[index]

@@ -145,6 +145,15 @@ class FleetManager:
         for row in np.flatnonzero((self.phase == LAUNCHING) & flying):
             self._set_phase(row, COVERING, t)
             events.append(Event(t, self.ids[row], "rejoin"))
+        timeout = self.config.transit.landing_timeout_s
+        for row in np.flatnonzero((self.phase == LANDING) & (t - self.since > timeout)):
+            # Not down in time (a land detector that never fires, a refusal): say so, and count it
+            # out, rather than wait for it for ever; it holds where it is for the operator.
+            uav = self.ids[row]
+            vehicles[uav].hold()
+            self.controller.release(uav)
+            self._set_phase(row, DOWN, t)
+            events.append(Event(t, uav, "landing_timeout", f"not landed {timeout:.0f} s after it began; unavailable"))
         gap = positions - usv
         near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
         for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
@@ -240,6 +249,8 @@ class FleetManager:
             )
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])
+        for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
+            vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 
         gap = positions - target
         return TickRecord(

@@ -60,6 +60,22 @@ class RunView:
         else:
             print(f"  {text}", file=self.out, flush=True)
 
+    def waiting(self, waits: dict[str, str]) -> None:
+        """Before the mission, on a terminal: what each vehicle waits for (plain output has the notes)."""
+        if self._live is None:
+            return
+        now = time.perf_counter()
+        if now - self._last < REFRESH_S:
+            return
+        self._last = now
+        table = Table(box=None, pad_edge=False, header_style="bold")
+        table.add_column("UAV")
+        table.add_column("waiting for")
+        for uav, what in waits.items():
+            table.add_row(uav, what)
+        wall = now - self._started
+        self._live.update(Group(Text(f"gcs run ({self.mode})  getting ready, {wall:6.1f} s"), table), refresh=True)
+
     def event(self, event: Event) -> None:
         if not self.enabled:
             return

@@ -186,7 +186,13 @@ def run_fleet(
     try:
         with _signals_to(stop):
             altitudes = {uav: config.uav_altitude(i) for i, uav in enumerate(ids)}
-            backend.preflight(altitudes, config.mavlink.ready_timeout_s, progress.note, stop=lambda: stop.requested)
+            backend.preflight(
+                altitudes,
+                config.mavlink.ready_timeout_s,
+                progress.note,
+                stop=lambda: stop.requested,
+                show=progress.waiting,
+            )
             backend.start_mission()
             started = time.perf_counter()
             for k in range(ticks):

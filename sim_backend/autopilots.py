@@ -5,7 +5,7 @@ mode encoding, the telemetry streams a GCS asks for, COMMAND_LONG handling with 
 STATUSTEXT, the rules of each autopilot (ArduPilot: GUIDED needs a position, take-off only in
 GUIDED and armed, brake after 3 s without setpoints; PX4: OFFBOARD only once setpoints stream,
 a failsafe to Hold when they stop), and the waits of a fresh start (heartbeat, arming, GPS).
-It moves by setting its row of the shared ``FleetPlant``.
+It moves by setting its row of the shared ``VehiclePlant``.
 """
 
 from __future__ import annotations
@@ -20,13 +20,24 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.geodesy import LocalFrame
-from sim_backend.physics import Battery, FleetPlant, Law
+from sim_backend.battery import Battery
+from sim_backend.plant import Law, VehiclePlant
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
 FAILED = mavlink.MAV_RESULT_FAILED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+)
+GPS = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+EKF_READY = 0x33F  # EKF_STATUS_REPORT flags of ArduPilot's EKF3 using GPS (no terrain)
+EKF_NO_POSITION = 0xA5  # attitude, vertical velocity and position, constant-position mode
 
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -52,18 +63,20 @@ class SimAutopilot:
     autopilot = mavlink.MAV_AUTOPILOT_GENERIC
     mav_type = mavlink.MAV_TYPE_QUADROTOR
     default_streams: ClassVar[dict[int, float]] = {}  # message id -> interval s, sent unasked
+    sends_ekf_status = False  # EKF_STATUS_REPORT (ArduPilot's; MAVSDK then reads position health there)
+    home_needs_position = False  # no HOME_POSITION before a position fix (ArduPilot)
+    prearm_present = 0  # PREARM_CHECK in SYS_STATUS's present and enabled bits too (ArduPilot)
 
     def __init__(
         self,
         sysid: int,
         row: int,
-        plant: FleetPlant,
+        plant: VehiclePlant,
         frame: LocalFrame,
         battery: Battery,
         readiness: Readiness,
         started: float,
         guided_timeout_s: float = 3.0,
-        brake_s: float = 1.5,
         offboard_loss_s: float = 1.0,
     ) -> None:
         self.sysid = sysid
@@ -75,7 +88,6 @@ class SimAutopilot:
         self.readiness = readiness
         self.started = started
         self.guided_timeout_s = guided_timeout_s
-        self.brake_s = brake_s
         self.offboard_loss_s = offboard_loss_s
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.armed = False
@@ -138,13 +150,14 @@ class SimAutopilot:
         if law == Law.CLIMB:
             return mavlink.MAV_LANDED_STATE_TAKEOFF
         if law == Law.DESCEND:
-            return mavlink.MAV_LANDED_STATE_LANDING
+            # Down but not declared landed (the land detector still waits): SITL said IN_AIR.
+            return (
+                mavlink.MAV_LANDED_STATE_IN_AIR if self.plant.on_ground[self.row] else mavlink.MAV_LANDED_STATE_LANDING
+            )
         return mavlink.MAV_LANDED_STATE_IN_AIR
 
     def set_law(self, law: Law) -> None:
-        self.plant.law[self.row] = law
-        if law is not Law.VELOCITY:
-            self.plant.clear_setpoint(self.row)
+        self.plant.set_law(self.row, law)
 
     # -- sending -------------------------------------------------------------------------------
 
@@ -209,10 +222,11 @@ class SimAutopilot:
             return self.mav.extended_sys_state_encode(0, self.landed_state())
         b = self.battery
         if message_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            present, health = self.sensor_bits(now)
             return self.mav.sys_status_encode(
-                0,
-                0,
-                0,
+                present,
+                present,
+                health,
                 100,
                 round(b.voltage * 1000),
                 round(b.current(self.airborne) * 100),
@@ -238,7 +252,14 @@ class SimAutopilot:
                 -1,
                 round(b.remaining * 100),
             )
+        if message_id == mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT and self.sends_ekf_status:
+            # ArduPilot's EKF: attitude, velocities, positions (relative, absolute, predicted) once it
+            # uses GPS (0x33F); before, constant-position mode with attitude and height (0xA5).
+            flags = EKF_READY if ok else EKF_NO_POSITION
+            return self.mav.ekf_status_report_encode(flags, 0.1, 0.1, 0.1, 0.05, 0.0, 0.0)
         if message_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            if not ok and self.home_needs_position:
+                return None  # no home before the EKF has an origin, as ArduPilot
             lat, lon, alt = self.frame.to_geodetic(0.0, 0.0, self.home_amsl - self.frame.alt)
             return self.mav.home_position_encode(
                 round(float(lat) * 1e7),
@@ -260,6 +281,16 @@ class SimAutopilot:
             yaw = math.atan2(ve, vn) if math.hypot(ve, vn) > 0.5 else 0.0
             return self.mav.attitude_encode(self.time_boot_ms(now), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
         return None
+
+    def sensor_bits(self, now: float) -> tuple[int, int]:
+        """SYS_STATUS's sensors present (and enabled) and healthy, as MAVSDK and QGroundControl read
+        them: gyro, accelerometer, compass always; GPS once it has a fix; the pre-arm checks pass
+        when arming would be accepted (health only, as PX4; ArduPilot also says it has them)."""
+        present = SENSORS | self.prearm_present
+        health = SENSORS | (GPS if self.gps_ok(now) else 0)
+        if self.armed or not self.arming_refusal(now):
+            health |= mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        return present, health
 
     def due(self, now: float) -> None:
         """Queue every stream that is due (and the once-a-second HEARTBEAT)."""
@@ -398,6 +429,10 @@ class SimAutopilot:
                 self.statustext("Disarm refused: flying")
                 return DENIED
             self.armed = False
+            if self.airborne:  # forced: the motors stop (gcs does this only on the ground)
+                self.plant.position[self.row, 2] = 0.0
+                self.set_law(Law.GROUND)
+                self.on_touchdown(now)
             return ACCEPTED
         if self.armed:
             return ACCEPTED
@@ -417,7 +452,7 @@ class SimAutopilot:
     def step(self, now: float, dt: float) -> None:
         """After the plant moved: touch-downs disarm; the battery drains or charges."""
         row = self.row
-        if self.plant.touched_down[row]:
+        if self.plant.landed[row]:  # the land detector has declared the landing: disarm
             self.armed = False
             self.on_touchdown(now)
         speed = float(np.hypot(*self.plant.velocity[row, :2]))
@@ -433,11 +468,20 @@ class ArduCopterSim(SimAutopilot):
 
     autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     mav_type = mavlink.MAV_TYPE_QUADROTOR
-    # A link nobody has asked anything of carries only these.
+    # What it sends unasked. ArduCopter was seen to send only HEARTBEAT and EXTENDED_SYS_STATE on a
+    # link nobody had asked anything of (MAVLINK.md), and gcs asks for what it reads; SYS_STATUS
+    # and EKF_STATUS_REPORT come too, once a second, because standard clients judge readiness
+    # from them alone and do not ask for them (MAVSDK 4.1 asks only for AUTOPILOT_VERSION and
+    # HOME_POSITION), and MAVSDK was seen to find real SITL ready.
     default_streams: ClassVar[dict[int, float]] = {
         mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
         mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
     }
+    sends_ekf_status = True
+    home_needs_position = True
+    prearm_present = mavlink.MAV_SYS_STATUS_PREARM_CHECK
     armable = ("STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD")
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -627,5 +671,5 @@ class ArduBoatSim(ArduCopterSim):
         return False
 
     def tick(self, now: float) -> None:
-        if self.mode == "AUTO" and self.gps_ok(now):
-            self.plant.law[self.row] = Law.CRUISE
+        if self.mode == "AUTO" and self.gps_ok(now) and self.plant.law[self.row] != Law.CRUISE:
+            self.plant.set_law(self.row, Law.CRUISE)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,13 @@ class RotatingWind:
 
     amplitude: float
     omega: float
+
+    def at_list(self, times: list[float]) -> list[complex]:
+        """xi at a few times as complex numbers x + iy (plain Python: cheaper than numpy for few)."""
+        if self.amplitude == 0.0:
+            return [0j] * len(times)
+        a, w = self.amplitude, self.omega
+        return [complex(a * math.cos(w * t), a * math.sin(w * t)) for t in times]
 
     def at(self, t: ArrayLike) -> NDArray[np.float64]:
         """xi at times t: shape (..., 2)."""

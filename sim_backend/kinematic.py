@@ -1,15 +1,17 @@
-"""The kinematic mock: p_i' = u_i + xi_i(t), eq. (1), for a fleet of UAVs and one USV.
+"""The in-process mock of ``gcs run --mock``: a fleet of UAVs and one USV on the shared plant.
 
-Pure state and arithmetic, no I/O. The velocity command u_i is held over a control tick (as a
-real setpoint is) and the plant is integrated with ``substeps`` midpoint steps per tick, finer
-than the control rate. Landing and take-off are done by the vehicle itself, as an autopilot
-would: a landing UAV descends onto the USV's pad and moves with it; a UAV taking off climbs
-from the pad to its altitude and then flies on velocity commands again.
+Pure state and arithmetic, no I/O. Each UAV moves by its vehicle profile (``sim_backend.plant``;
+with the ``ideal`` profile exactly p_i' = u_i + xi_i, eq. (1)). The velocity command u_i is held
+over a control tick, as a real setpoint is. Landing and take-off are done by the vehicle itself,
+as an autopilot would: a landing UAV descends onto the USV's pad, holding over it (a precision
+landing: its reference is the pad, which moves with the boat), and rides on the boat once
+down; a UAV taking off climbs from the pad to its altitude and then flies on velocity commands.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,8 +20,14 @@ from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
 from sim_backend.boat import ChargingPads
 from sim_backend.disturbance import RotatingWind
+from sim_backend.plant import Law, VehiclePlant
+from sim_backend.profiles import VehicleProfile
 
 LANDED, TAKING_OFF, FLYING, LANDING = 0, 1, 2, 3
+_VELOCITY, _CLIMB, _DESCEND = int(Law.VELOCITY), int(Law.CLIMB), int(Law.DESCEND)
+_STOP = np.zeros(2)
+# The flight phase of each motion law (HOLD and CRUISE do not occur in this mock).
+_PHASE = np.array([LANDED, FLYING, FLYING, TAKING_OFF, LANDING, LANDED])
 
 
 @dataclass
@@ -31,93 +39,110 @@ class KinematicUsv:
         return self.start + self.velocity * t
 
 
-@dataclass
 class KinematicFleet:
-    """State of n mock UAVs: positions (n, 2), altitudes, flight phases, held commands."""
+    """n mock UAVs: positions (n, 2), altitudes, flight phases, held commands, batteries."""
 
-    position: NDArray[np.float64]
-    altitude: NDArray[np.float64]
-    usv: KinematicUsv
-    wind: RotatingWind
-    substeps: int = 10
-    climb_rate: float = 5.0
-    descent_rate: float = 5.0
-    power: PowerModel = field(default_factory=PowerModel)
-    charge: ChargeModel = field(default_factory=ChargeModel)
-    soc: NDArray[np.float64] | None = None  # (n,) state of charge; full by default
-    pads: int = 2  # the USV's charging pads
-    t: float = 0.0
-    phase: NDArray[np.int_] = field(init=False)
-    command: NDArray[np.float64] = field(init=False)
-    target_altitude: NDArray[np.float64] = field(init=False)
-    velocity: NDArray[np.float64] = field(init=False)
-    aboard: NDArray[np.bool_] = field(init=False)  # landing on, landed on or taking off from the USV
-    on_pad: NDArray[np.bool_] = field(init=False)  # landed on one of its pads (and charging)
-    _on_pad_s: NDArray[np.float64] = field(init=False)
-    _pads: ChargingPads = field(init=False)
-
-    def __post_init__(self) -> None:
-        n = self.position.shape[0]
-        self.soc = np.ones(n) if self.soc is None else np.array(self.soc, dtype=float)
-        self.aboard = np.zeros(n, dtype=bool)
-        self.on_pad = np.zeros(n, dtype=bool)
+    def __init__(
+        self,
+        position: NDArray[np.float64],
+        altitude: NDArray[np.float64],
+        usv: KinematicUsv,
+        wind: RotatingWind,
+        profiles: Sequence[VehicleProfile] | None = None,
+        substeps: int = 10,
+        physics_hz: float = 100.0,
+        power: PowerModel | None = None,
+        charge: ChargeModel | None = None,
+        soc: NDArray[np.float64] | None = None,
+        pads: int = 2,
+    ) -> None:
+        position = np.array(position, dtype=float).reshape(-1, 2)
+        altitude = np.array(altitude, dtype=float)
+        n = position.shape[0]
+        self.usv, self.wind, self.substeps = usv, wind, substeps
+        self.power = power or PowerModel()
+        self.charge = charge or ChargeModel()
+        self.soc = np.ones(n) if soc is None else np.array(soc, dtype=float)
+        self.t = 0.0
+        self.plant = VehiclePlant(np.column_stack([position, altitude]), profiles, wind, physics_hz)
+        self.plant.target_altitude[:] = altitude
+        for i in np.flatnonzero(altitude > 0):
+            self.plant.set_law(int(i), Law.VELOCITY)
+        self.aboard = self.plant.law == Law.GROUND  # a UAV that starts on the ground starts on the USV
+        self.on_pad = np.zeros(n, dtype=bool)  # landed on one of its pads (and charging)
         self._on_pad_s = np.zeros(n)
-        self._pads = ChargingPads(self.pads)
-        self.position = np.array(self.position, dtype=float)
-        self.target_altitude = np.array(self.altitude, dtype=float)
-        self.altitude = np.array(self.altitude, dtype=float)
-        self.phase = np.where(self.altitude > 0, FLYING, LANDED)
-        self.aboard = self.phase == LANDED  # a UAV that starts on the ground starts on the USV
-        self.command = np.zeros((n, 2))
-        self.velocity = np.zeros((n, 2))
+        self._pads = ChargingPads(pads)
+        self.velocity = np.zeros((n, 2))  # over the last step, as the ground sees it
+        self._airborne = np.ones(n, dtype=bool)
+        self._sync()
+
+    @property
+    def altitude(self) -> NDArray[np.float64]:
+        return self.plant.position[:, 2]
+
+    def _sync(self) -> None:
+        self.position = self.plant.position[:, :2]  # a view: the plant's positions are the mock's
+        self.phase = _PHASE[self.plant.law]
+
+    @property
+    def command(self) -> NDArray[np.float64]:
+        return self.plant.setpoint[:, :2]
+
+    def send(self, i: int, velocity: NDArray[np.float64]) -> None:
+        """A velocity command for a flying UAV (taken at the current time; profiles delay it)."""
+        if self.plant.law[i] == _VELOCITY:
+            self.plant.command_velocity(i, velocity, self.t)
+
+    def hold(self, i: int) -> None:
+        if self.plant.law[i] == _VELOCITY:
+            self.plant.command_velocity(i, _STOP, self.t)
 
     def land(self, i: int, on_usv: bool = True) -> None:
         """Land on the USV (precision landing on a pad, riding on the boat), or where it is."""
-        if self.phase[i] in (FLYING, TAKING_OFF):
-            self.phase[i] = LANDING
-            self.command[i] = 0.0
+        if self.plant.law[i] in (Law.VELOCITY, Law.CLIMB):
+            self.plant.set_law(i, Law.DESCEND)
             self.aboard[i] = on_usv
+            self._sync()
 
     def takeoff(self, i: int, altitude: float) -> None:
-        if self.phase[i] == LANDED and self.aboard[i]:  # from the USV; not from the water
-            self.phase[i] = TAKING_OFF
-            self.target_altitude[i] = altitude
+        if self.plant.law[i] == Law.GROUND and self.aboard[i]:  # from the USV; not from the water
+            self.plant.target_altitude[i] = altitude
+            self.plant.set_law(i, Law.CLIMB)
+            self._sync()
 
     def advance(self, t_end: float) -> None:
         """Integrate from self.t to t_end with the commands held."""
         dt = t_end - self.t
         if dt <= 0:
             return
-        h = dt / self.substeps
-        midpoints = self.t + h * (np.arange(self.substeps) + 0.5)
-        wind_drift = self.wind.at(midpoints).sum(axis=0) * h  # midpoint rule for int xi dt
-        flying = self.phase == FLYING
-        if flying.all():  # the usual tick: everyone on velocity commands
-            step = self.command * dt + wind_drift
-            self.position += step
-            self.velocity = step / dt
-            self._drain(dt, flying, np.zeros_like(flying))
+        plant = self.plant
+        law = plant.law
+        if (law == _VELOCITY).all():  # the usual tick: everyone on velocity commands
+            plant.advance(self.t, dt, self.t, self.substeps)
+            self.velocity = plant.ground_velocity[:, :2].copy()
+            self._drain(dt, self._airborne, plant.landed)
             self.t = t_end
             return
-        before = self.position.copy()
-        self.position[flying] += self.command[flying] * dt + wind_drift
-
-        # Vertical phases: the autopilot holds the UAV over the pad (it moves with the USV).
-        pad = self.usv.position(t_end)
-        climbing = self.phase == TAKING_OFF
-        self.altitude[climbing] = np.minimum(
-            self.altitude[climbing] + self.climb_rate * dt, self.target_altitude[climbing]
-        )
-        descending = self.phase == LANDING
-        self.altitude[descending] = np.maximum(self.altitude[descending] - self.descent_rate * dt, 0.0)
-        on_boat = (climbing | descending | (self.phase == LANDED)) & self.aboard
-        self.position[on_boat] = pad  # the rest land, or sit, where they are
-
-        self.phase[climbing & (self.altitude >= self.target_altitude)] = FLYING
-        touched_down = descending & (self.altitude <= 0.0)
-        self.phase[touched_down] = LANDED
-        self.velocity = (self.position - before) / dt
-        self._drain(dt, self.phase != LANDED, touched_down)
+        before = plant.position[:, :2].copy()
+        # Landing on or taking off from the boat: held over its pad as it moves.
+        over_pad = self.aboard & ((law == Law.CLIMB) | (law == Law.DESCEND))
+        if over_pad.any():
+            rows = np.flatnonzero(over_pad)
+            plant.track(
+                rows, np.tile(self.usv.position(self.t), (rows.size, 1)), np.tile(self.usv.velocity, (rows.size, 1))
+            )
+        plant.advance(self.t, dt, self.t, self.substeps)
+        # Aboard and down: it rides on the boat; the rest sit, or land, where they are.
+        riding = self.aboard & plant.on_ground
+        if riding.any():
+            rows = np.flatnonzero(riding)
+            plant.carry(rows, np.tile(self.usv.position(t_end), (rows.size, 1)) - plant.position[rows, :2])
+        done = (law == Law.CLIMB) & (plant.position[:, 2] >= plant.target_altitude - 1e-9)
+        for i in np.flatnonzero(done):
+            plant.set_law(int(i), Law.VELOCITY)
+        self._sync()
+        self.velocity = (plant.position[:, :2] - before) / dt
+        self._drain(dt, self.phase != LANDED, plant.landed)
         self.t = t_end
 
     def _drain(self, dt: float, airborne: NDArray[np.bool_], touched_down: NDArray[np.bool_]) -> None:

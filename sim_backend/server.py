@@ -26,9 +26,11 @@ from gcs.battery.pads import ChargeModel
 from gcs.config import FleetConfig
 from gcs.geodesy import LocalFrame
 from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness, SimAutopilot
+from sim_backend.battery import Battery
 from sim_backend.boat import ChargingPads
 from sim_backend.disturbance import RotatingWind
-from sim_backend.physics import Battery, FleetPlant, Law
+from sim_backend.plant import Law, VehiclePlant
+from sim_backend.profiles import IDEAL, fleet_profiles
 
 ABOARD_RADIUS_M = 5.0  # a UAV that lands this close to the boat's centre has landed on it
 
@@ -46,6 +48,8 @@ class Endpoint:
     tcp: bool = False
     received: int = 0
     sent: int = 0
+    closed_until: float | None = None  # TCP: the port is closed (the instance restarting) until then
+    connections: int = 0  # TCP connections accepted
 
     def write(self, data: bytes) -> None:
         try:
@@ -114,14 +118,11 @@ class SimFleet:
         has_boat = bool(config.usv.endpoint)
         if has_boat:
             starts.append([*config.usv.start, 0.0])
-        self.plant = FleetPlant(
+        self.plant = VehiclePlant(
             np.array(starts, dtype=float).reshape(-1, 3),
+            fleet_profiles(config) + ([IDEAL] if has_boat else []),  # the boat cruises: no velocity loop
             wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
-            tau_s=sim.velocity_tau_s,
-            dead_time_s=sim.dead_time_s,
-            max_speed=sim.max_speed,
-            climb_rate=sim.climb_rate,
-            descent_rate=sim.descent_rate,
+            physics_hz=sim.physics_hz,
         )
         self.physics_dt = 1.0 / sim.physics_hz
         self.endpoints: dict[str, Endpoint] = {}
@@ -143,7 +144,6 @@ class SimFleet:
                 readiness,
                 started,
                 guided_timeout_s=sim.guided_timeout_s,
-                brake_s=sim.brake_s,
                 offboard_loss_s=sim.offboard_loss_s,
             )
             self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
@@ -177,6 +177,7 @@ class SimFleet:
 
     def _receive(self, endpoint: Endpoint, now: float) -> None:
         if endpoint.listener is not None and endpoint.sock is endpoint.listener:
+            # SITL's TCP port serves one client: the next waits in the backlog until it leaves.
             try:
                 conn, _ = endpoint.listener.accept()
             except BlockingIOError:
@@ -184,11 +185,15 @@ class SimFleet:
             conn.setblocking(False)
             self.selector.unregister(endpoint.listener)
             endpoint.sock = conn
+            endpoint.connections += 1
             self.selector.register(conn, selectors.EVENT_READ, endpoint)
             return
         try:
             if endpoint.tcp:
-                data = endpoint.sock.recv(65536)
+                try:
+                    data = endpoint.sock.recv(65536)
+                except ConnectionResetError:
+                    data = b""
                 if not data:  # gcs went away: wait for it to connect again
                     self.selector.unregister(endpoint.sock)
                     endpoint.sock.close()
@@ -222,9 +227,9 @@ class SimFleet:
         now = self.clock()
         steps = 0
         while self.t_sim + self.physics_dt <= now:
-            self.t_sim += self.physics_dt
             before = self.plant.position.copy()
-            self.plant.step(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
+            self.plant.advance(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
+            self.t_sim += self.physics_dt
             self._aboard_step(before)
             for vehicle in self.vehicles:
                 vehicle.step(self.t_sim, self.physics_dt)
@@ -232,10 +237,14 @@ class SimFleet:
             steps += 1
             if steps > 10:  # fell far behind (a stall): skip ahead rather than race to catch up
                 self.t_sim = now
+        self._reopen_due()
         for vehicle in self.vehicles:
             vehicle.due(now)
         for endpoint in self.endpoints.values():
+            closed = endpoint.closed_until is not None
             for vehicle in endpoint.vehicles.values():
+                if closed:  # nobody can hear it
+                    vehicle.outbox.clear()
                 while vehicle.outbox:
                     endpoint.write(vehicle.outbox.popleft())
 
@@ -252,9 +261,12 @@ class SimFleet:
         else:
             boat = self.boat.row
             gap = np.hypot(*(plant.position[rows, :2] - before[boat, :2]).T)
-            aboard = grounded & (gap <= ABOARD_RADIUS_M)
-            plant.position[rows[aboard], :2] += plant.position[boat, :2] - before[boat, :2]
-        on_pad = self.pads.allocate(aboard, np.array([v.battery.soc for v in uavs]), plant.touched_down[rows])
+            down = grounded | plant.on_ground[rows]  # landed, or down but not yet declared landed
+            riding = down & (gap <= ABOARD_RADIUS_M)
+            if riding.any():  # the deck carries them (and their autopilots see it)
+                plant.carry(rows[riding], plant.position[boat, :2] - before[boat, :2])
+            aboard = grounded & riding
+        on_pad = self.pads.allocate(aboard, np.array([v.battery.soc for v in uavs]), plant.landed[rows])
         for vehicle, charging in zip(uavs, on_pad.tolist(), strict=True):
             vehicle.on_pad = charging
 
@@ -265,6 +277,32 @@ class SimFleet:
     def run(self, stop: Callable[[], bool], until: float = math.inf) -> None:
         while not stop() and self.clock() < until:
             self.run_once(self.clock())
+
+    def close_port(self, url: str, seconds: float) -> None:
+        """A TCP endpoint closes, as SITL's port does when its instance stops or restarts: the
+        connection and the listening socket go, and come back ``seconds`` later with the vehicles'
+        stream requests forgotten (a GCS must ask again)."""
+        endpoint = self.endpoints[url]
+        if not endpoint.tcp or endpoint.listener is None:
+            raise ValueError(f"{url}: only a TCP endpoint closes its port")
+        self.selector.unregister(endpoint.sock)
+        if endpoint.sock is not endpoint.listener:
+            endpoint.sock.close()
+        endpoint.listener.close()
+        endpoint.closed_until = self.clock() + seconds
+        for vehicle in endpoint.vehicles.values():
+            vehicle.outbox.clear()
+            vehicle.streams = dict(vehicle.default_streams)
+            vehicle._next_due.clear()
+
+    def _reopen_due(self) -> None:
+        for endpoint in self.endpoints.values():
+            if endpoint.closed_until is not None and self.clock() >= endpoint.closed_until:
+                endpoint.closed_until = None
+                reopened = open_endpoint(endpoint.url)
+                endpoint.sock = endpoint.listener = reopened.listener
+                endpoint.parser = _parser()
+                self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
 
     def silence(self, sysid: int, seconds: float) -> None:
         """A radio outage of one vehicle: it sends and hears nothing for ``seconds``."""
@@ -278,6 +316,8 @@ class SimFleet:
 
     def close(self) -> None:
         for endpoint in self.endpoints.values():
+            if endpoint.closed_until is not None:
+                continue  # its sockets are closed already
             endpoint.sock.close()
             if endpoint.listener is not None and endpoint.listener is not endpoint.sock:
                 endpoint.listener.close()

@@ -99,6 +99,13 @@ class Vehicle(ABC):
     def hold(self) -> None:
         """Stop and hold position (used on exit, interrupt or error)."""
 
+    def track_pad(self, offset: NDArray[np.float64], relative_velocity: NDArray[np.float64]) -> None:  # noqa: B027
+        """While landing: the UAV's offset from the pad and velocity relative to it (ENU).
+
+        A vehicle that hands its last metres to the autopilot waits until it is over the pad and
+        moving with it; one that lands on the pad by itself (the mock) needs nothing.
+        """
+
 
 class Backend(ABC):
     """A fleet of vehicles plus the USV, and the passage of time."""
@@ -123,9 +130,16 @@ class Backend(ABC):
         return []
 
     def preflight(  # noqa: B027 (vehicles that start in the air need nothing)
-        self, altitudes: dict[str, float], timeout_s: float, report: Callable[[str], None], stop: Callable[[], bool]
+        self,
+        altitudes: dict[str, float],
+        timeout_s: float,
+        report: Callable[[str], None],
+        stop: Callable[[], bool],
+        show: Callable[[dict[str, str]], None] | None = None,
     ) -> None:
-        """Bring every vehicle into the air, ready for velocity setpoints, before the mission."""
+        """Bring every vehicle into the air, ready for velocity setpoints, before the mission.
+
+        ``report`` takes a line per step; ``show``, if given, what each vehicle waits for."""
 
     def start_mission(self) -> None:  # noqa: B027
         """Mission time 0 is now."""

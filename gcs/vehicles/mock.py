@@ -15,6 +15,7 @@ from gcs.config import ConfigError, FleetConfig
 from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UavTelemetry, UsvTelemetry, Vehicle
 from sim_backend.disturbance import RotatingWind
 from sim_backend.kinematic import FLYING, LANDED, LANDING, TAKING_OFF, KinematicFleet, KinematicUsv
+from sim_backend.profiles import fleet_profiles
 
 # The plant's phase codes are the interface's Flight codes, so arrays pass through unchanged.
 assert (LANDED, TAKING_OFF, FLYING, LANDING) == (Flight.LANDED, Flight.TAKING_OFF, Flight.FLYING, Flight.LANDING)
@@ -36,8 +37,7 @@ class MockVehicle(Vehicle):
         )
 
     def send_velocity(self, velocity: NDArray[np.float64]) -> None:
-        if self._fleet.phase[self._i] == FLYING:
-            self._fleet.command[self._i] = velocity
+        self._fleet.send(self._i, velocity)
 
     def land(self) -> None:
         self._fleet.land(self._i)
@@ -49,7 +49,7 @@ class MockVehicle(Vehicle):
         self._fleet.takeoff(self._i, altitude)
 
     def hold(self) -> None:
-        self._fleet.command[self._i] = 0.0
+        self._fleet.hold(self._i)
 
 
 class MockBackend(Backend):
@@ -67,9 +67,9 @@ class MockBackend(Backend):
             altitude=np.array([config.uav_altitude(i) for i in range(len(config.uavs))]),
             usv=self._usv,
             wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
+            profiles=fleet_profiles(config),
             substeps=config.mock.substeps,
-            climb_rate=config.mock.climb_rate,
-            descent_rate=config.mock.descent_rate,
+            physics_hz=config.sim.physics_hz,
             power=PowerModel(config.battery.capacity_wh, config.battery.hover_w, config.battery.drag),
             charge=ChargeModel(config.usv.charge_time_s, config.usv.swap_time_s),
             soc=np.array([u.soc or config.battery.start_soc for u in config.uavs]),

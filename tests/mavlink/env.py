@@ -39,8 +39,7 @@ SMALL = {
     "run": {"duration": 12.0, "rate_hz": 50.0, "settle_s": 2.0},
     "mavlink": {"telemetry_hz": 50.0, "link_timeout_s": 1.5, "ready_timeout_s": 40.0},
     "sim": {
-        "velocity_tau_s": 0.0,
-        "dead_time_s": 0.0,
+        "vehicle": "ideal",
         "fast": True,
         "climb_rate": 8.0,
         "descent_rate": 8.0,

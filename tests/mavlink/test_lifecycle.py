@@ -15,7 +15,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_backend.physics import Law
+from sim_backend.plant import Law
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles, wait_for, wait_for_line
 

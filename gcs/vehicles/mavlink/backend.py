@@ -43,6 +43,7 @@ class MavlinkBackend(Backend):
             link_timeout_s=m.link_timeout_s,
             stream_before_offboard_s=m.stream_before_offboard_s,
             descent_speed=config.transit.descent_rate,
+            land_radius=config.transit.land_radius,
         )
         self._pending_events: list[tuple[str, str, str]] = []
         self.links: dict[str, Link] = {}
@@ -77,6 +78,7 @@ class MavlinkBackend(Backend):
                 timings=self.timings,
                 clock=clock,
                 events=self._event,
+                commanded=False,  # gcs reads the boat; its own mission steers it
             )
         self._usv_start = np.array(config.usv.start, dtype=float)
         self._usv_velocity = np.array(config.usv.velocity, dtype=float)
@@ -92,7 +94,9 @@ class MavlinkBackend(Backend):
         if url not in self.links:
             try:
                 self.links[url] = Link(url)
-            except (OSError, ValueError) as exc:
+            except ValueError as exc:  # not a connection string gcs knows
+                raise ConfigError(source, key, str(exc)) from None
+            except OSError as exc:  # a UDP port gcs cannot bind (a TCP peer not there yet is retried)
                 raise ConfigError(source, key, f"cannot open {url!r}: {exc}") from None
         return self.links[url]
 
@@ -120,6 +124,11 @@ class MavlinkBackend(Backend):
                         mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
                     )
                 )
+        for url, link in self.links.items():
+            events = link.transport.events
+            while events:
+                state, why = events.popleft()
+                self._event("", "link_up" if state == "up" else "link_down", f"{url}: {why}")
         for vehicle in self._all():
             vehicle.update(now)
         return now
@@ -171,28 +180,58 @@ class MavlinkBackend(Backend):
     # -- before the mission, and after it ----------------------------------------------------
 
     def preflight(
-        self, altitudes: dict[str, float], timeout_s: float, report: Callable[[str], None], stop: Callable[[], bool]
+        self,
+        altitudes: dict[str, float],
+        timeout_s: float,
+        report: Callable[[str], None],
+        stop: Callable[[], bool],
+        show: Callable[[dict[str, str]], None] | None = None,
     ) -> None:
-        """Connect, take every vehicle off to its altitude and into velocity control."""
+        """Connect, take every vehicle off to its altitude and into velocity control.
+
+        ``report`` gets a line per step of each vehicle and per distinct thing an autopilot says
+        (refusals and STATUSTEXT repeat for as long as a fresh autopilot is not ready: each is
+        said once, and counted); ``show`` gets what each vehicle waits for, as it changes.
+        """
         start = self.clock()
         told: set[str] = set()
-        shown: dict[str, Stage] = {}
-        while True:
-            self._update()
-            for uav, vehicle in self.vehicles.items():
-                if vehicle.stage is Stage.GROUND and uav not in told:
-                    vehicle.takeoff(altitudes[uav])
-                    told.add(uav)
-                elif vehicle.stage is Stage.FLYING:
-                    vehicle.send_velocity(np.zeros(2))  # hold where it is until the mission starts
-                if shown.get(uav) is not vehicle.stage:
-                    shown[uav] = vehicle.stage
-                    report(f"{uav}: {vehicle.stage.value}" + (f" ({vehicle.mode})" if vehicle.mode else ""))
-            if all(v.stage is Stage.FLYING for v in self.vehicles.values()) or stop():
-                return
-            if self.clock() - start > timeout_s:
-                raise PreflightError(self._not_ready())
-            time.sleep(0.02)
+        shown: dict[str, str] = {}
+        said: dict[tuple[str, str, str], int] = {}
+        try:
+            while True:
+                now = self._update()
+                for uav, vehicle in self.vehicles.items():
+                    if vehicle.stage is Stage.GROUND and uav not in told:
+                        vehicle.takeoff(altitudes[uav])
+                        told.add(uav)
+                    elif vehicle.stage is Stage.FLYING:
+                        vehicle.send_velocity(np.zeros(2))  # hold where it is until the mission starts
+                    waiting = vehicle.waiting_for(now, said=False)  # what it says is reported below
+                    line = f"{vehicle.stage.value}" + (f", waiting for {waiting}" if waiting else "")
+                    if shown.get(uav) != line:
+                        shown[uav] = line
+                        report(f"{uav}: {line}" + (f" ({vehicle.mode})" if vehicle.mode else ""))
+                for uav, kind, detail in self.drain_events():
+                    key = (uav, kind, detail)
+                    said[key] = said.get(key, 0) + 1
+                    if said[key] == 1:
+                        report(f"{uav or 'link'}: {kind.replace('_', ' ')}: {detail}")
+                if show is not None:
+                    show({uav: v.waiting_for(now) or "ready" for uav, v in self.vehicles.items()})
+                if all(v.stage is Stage.FLYING for v in self.vehicles.values()) or stop():
+                    return
+                if self.clock() - start > timeout_s:
+                    raise PreflightError(self._not_ready())
+                time.sleep(0.02)
+        finally:
+            # What was said while waiting, once each, with its count, for the run's events.
+            collapsed = []
+            for (uav, kind, detail), n in said.items():
+                if n > 1:
+                    detail = f"{detail} (x{n} while getting ready)"
+                    report(f"{uav or 'link'}: {kind.replace('_', ' ')}: {detail}")
+                collapsed.append((uav, kind, detail))
+            self._pending_events[:0] = collapsed
 
     def _not_ready(self) -> str:
         parts = []
@@ -202,6 +241,8 @@ class MavlinkBackend(Backend):
                 continue
             if v.autopilot is None:
                 why = f"no heartbeat from sysid {v.sysid} on {v.link.url}"
+                if not v.link.up:
+                    why += f" (the link: {v.link.transport.reason}, retried until now)"
             elif not v.position_ok:
                 why = "no position fix yet"
             else:

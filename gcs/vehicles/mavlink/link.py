@@ -1,18 +1,27 @@
 """MAVLink links: one per endpoint, read by one thread, every message routed by (sysid, compid).
 
 pymavlink's connections lock onto the first vehicle they hear and mix vehicles that share an
-endpoint (MAVLINK.md, pitfalls). So gcs uses a pymavlink connection only as a transport (its
-``recv``/``write`` know ``udpin:``, ``udpout:`` and ``tcp:``), parses and encodes with
-pymavlink's MAVLink objects itself, and routes each message to the vehicle whose system id sent
-it. One reader thread serves every link through a selector; it only parses and hands messages
-over: all state changes and all sending happen on the control loop's thread.
+endpoint (MAVLINK.md, pitfalls). So gcs uses a transport only to move bytes, parses and encodes
+with pymavlink's MAVLink objects itself, and routes each message to the vehicle whose system id
+sent it. One reader thread serves every link; it only parses and hands messages over: all state
+changes and all sending happen on the control loop's thread.
+
+UDP endpoints use pymavlink's transports (``udpin:``, ``udpout:``). TCP has its own
+(``TcpTransport``): ArduPilot SITL's TCP port takes one client, is not listening until the
+instance has started, and closes when the instance stops or restarts, so a refused or closed
+connection is a link to try again, in the background, with backoff; pymavlink's TCP transport
+retries by sleeping in the caller's thread and breaks when the peer goes away.
 """
 
 from __future__ import annotations
 
 import contextlib
-import selectors
+import errno
+import os
+import select
+import socket
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -25,36 +34,237 @@ GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190: a ground station
 
 Handler = Callable[[Any], None]
 
+RETRY_FIRST_S = 0.5  # a refused or closed TCP connection is tried again after this...
+RETRY_MAX_S = 5.0  # ... doubling up to this
+OUTBOX_MAX_BYTES = 1 << 16  # a TCP peer that does not read: what is queued beyond this is dropped
+
+
+def _host_port(text: str, url: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"{url!r}: expected HOST:PORT after the scheme")
+    return host or "127.0.0.1", int(port)
+
+
+class TcpTransport:
+    """A TCP client that connects, and reconnects, in the background (non-blocking throughout).
+
+    The reader thread drives it: ``poll`` starts a connection attempt when one is due,
+    ``on_writable`` completes it, ``read`` returns what arrived (and notices a closed peer).
+    ``write`` is called from the control thread; bytes written while down are dropped, as over
+    a radio that is out of range.
+    """
+
+    def __init__(self, url: str, clock: Callable[[], float] = time.monotonic) -> None:
+        self.address = _host_port(url.partition(":")[2], url)
+        self.clock = clock
+        self._lock = threading.Lock()
+        self.sock: socket.socket | None = None
+        self.state = "down"  # down (next attempt at _retry_at) | connecting | up
+        self.reason = "not connected yet"
+        self._retry_at = clock()
+        self._backoff = RETRY_FIRST_S
+        self._outbox = bytearray()
+        self.generation = 0  # bumped on every new connection: its parser must start afresh
+        self.events: deque[tuple[str, str]] = deque(maxlen=64)  # ("up" | "down", why)
+        self.dropped_bytes = 0
+
+    @property
+    def up(self) -> bool:
+        return self.state == "up"
+
+    def fileno(self) -> int | None:
+        sock = self.sock
+        return sock.fileno() if sock is not None and self.state != "down" else None
+
+    @property
+    def wants_write(self) -> bool:
+        return self.state == "connecting"
+
+    def next_attempt_in(self, now: float) -> float:
+        return max(0.0, self._retry_at - now) if self.state == "down" else float("inf")
+
+    def poll(self, now: float) -> None:
+        """Start a connection attempt if one is due."""
+        if self.state != "down" or now < self._retry_at:
+            return
+        with self._lock:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            sock.setblocking(False)
+            code = sock.connect_ex(self.address)
+            self.sock = sock
+            if code == 0:
+                self._connected()
+            elif code in (errno.EINPROGRESS, errno.EWOULDBLOCK, errno.EAGAIN):
+                self.state = "connecting"
+            else:
+                self._failed(os.strerror(code).lower())
+
+    def on_writable(self) -> None:
+        """A connection attempt has finished (select says the socket is writable)."""
+        with self._lock:
+            if self.state != "connecting" or self.sock is None:
+                return
+            code = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+            if code == 0:
+                self._connected()
+            else:
+                self._failed(os.strerror(code).lower())
+
+    def _connected(self) -> None:
+        assert self.sock is not None
+        with contextlib.suppress(OSError):
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.state = "up"
+        self.reason = ""
+        self._backoff = RETRY_FIRST_S
+        self._outbox.clear()
+        self.generation += 1
+        self.events.append(("up", f"connected to {self.address[0]}:{self.address[1]}"))
+
+    def _failed(self, why: str) -> None:
+        """Close and schedule the next attempt (called with the lock held)."""
+        was_up = self.state == "up"
+        if self.sock is not None:
+            with contextlib.suppress(OSError):
+                self.sock.close()
+        self.sock = None
+        self.state = "down"
+        self.reason = why
+        self._outbox.clear()
+        if was_up:
+            self._backoff = RETRY_FIRST_S  # it was there a moment ago: try again soon
+            self.events.append(("down", why))
+        self._retry_at = self.clock() + self._backoff
+        self._backoff = min(RETRY_MAX_S, self._backoff * 2.0)
+
+    def read(self) -> bytes:
+        with self._lock:
+            if self.state != "up" or self.sock is None:
+                return b""
+            try:
+                data = self.sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return b""
+            except OSError as exc:
+                self._failed(f"connection lost ({exc.strerror or exc})")
+                return b""
+            if not data:
+                self._failed("closed by the vehicle")
+            return data
+
+    def write(self, buf: bytes) -> None:
+        with self._lock:
+            if self.state != "up" or self.sock is None:
+                self.dropped_bytes += len(buf)
+                return
+            self._outbox += buf
+            try:
+                sent = self.sock.send(self._outbox)
+            except (BlockingIOError, InterruptedError):
+                sent = 0
+            except OSError as exc:
+                self._failed(f"connection lost ({exc.strerror or exc})")
+                return
+            del self._outbox[:sent]
+            if len(self._outbox) > OUTBOX_MAX_BYTES:  # the peer does not read: keep the newest
+                self.dropped_bytes += len(self._outbox)
+                self._outbox.clear()
+
+    def close(self) -> None:
+        with self._lock:
+            if self.sock is not None:
+                with contextlib.suppress(OSError):
+                    self.sock.close()
+            self.sock = None
+            self.state = "closed"
+
+
+class UdpTransport:
+    """pymavlink's UDP transports (``udpin:`` listens, ``udpout:`` sends): always up."""
+
+    generation = 0
+    wants_write = False
+    up = True
+    state = "up"
+    reason = ""
+
+    def __init__(self, url: str, source_system: int, source_component: int) -> None:
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=source_system, source_component=source_component, dialect="ardupilotmega"
+        )
+        self.events: deque[tuple[str, str]] = deque(maxlen=1)
+
+    def fileno(self) -> int | None:
+        return self.conn.port.fileno()
+
+    def next_attempt_in(self, now: float) -> float:
+        return float("inf")
+
+    def poll(self, now: float) -> None:
+        """Nothing to connect."""
+
+    def on_writable(self) -> None:
+        """Never asked for."""
+
+    def read(self) -> bytes:
+        data = self.conn.recv()
+        return bytes(data) if data else b""
+
+    def write(self, buf: bytes) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.write(buf)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, AttributeError):
+            self.conn.close()
+
+
+def open_transport(url: str, source_system: int, source_component: int) -> TcpTransport | UdpTransport:
+    """The transport of a connection string. ValueError: not one gcs knows; OSError: cannot bind."""
+    scheme = url.partition(":")[0]
+    if scheme in ("tcp", "tcpout"):
+        return TcpTransport(url)
+    if scheme in ("udpin", "udpout", "udp"):
+        _host_port(url.partition(":")[2], url)
+        return UdpTransport(url, source_system, source_component)
+    raise ValueError(f"{url!r}: gcs flies udpin:, udpout: and tcp: endpoints")
+
 
 class Link:
-    """One MAVLink endpoint (a pymavlink connection string), shared by the vehicles on it."""
+    """One MAVLink endpoint (a connection string), shared by the vehicles on it."""
 
     def __init__(self, url: str, source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID) -> None:
         self.url = url
-        self.conn = mavutil.mavlink_connection(
-            url,
-            source_system=source_system,
-            source_component=source_component,
-            dialect="ardupilotmega",
-            autoreconnect=True,
-        )
+        self.transport = open_transport(url, source_system, source_component)
         self._encoder = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
-        self._parser = mavlink.MAVLink(None)
-        self._parser.robust_parsing = True
+        self._parser = self._new_parser()
+        self._generation = self.transport.generation
         self._lock = threading.Lock()
         self.bytes_in = self.bytes_out = 0
         self.bad_data = 0
 
-    def fileno(self) -> int:
-        return self.conn.port.fileno()
+    @staticmethod
+    def _new_parser() -> mavlink.MAVLink:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        return parser
+
+    @property
+    def up(self) -> bool:
+        """Connected (always, for UDP)."""
+        return self.transport.up
 
     def read(self) -> list[Any]:
         """Every whole message in what has arrived (never blocks: the selector said there is data)."""
-        data = self.conn.recv()
+        data = self.transport.read()
+        if self.transport.generation != self._generation:  # a new connection: no half message
+            self._generation = self.transport.generation
+            self._parser = self._new_parser()
         if not data:
             return []
         self.bytes_in += len(data)
-        messages = self._parser.parse_buffer(bytes(data) if not isinstance(data, bytes) else data) or []
+        messages = self._parser.parse_buffer(data) or []
         good = [m for m in messages if m.get_type() != "BAD_DATA"]
         self.bad_data += len(messages) - len(good)
         return good
@@ -64,7 +274,7 @@ class Link:
         with self._lock:
             buf = message.pack(self._encoder)
             self._encoder.seq = (self._encoder.seq + 1) % 256
-            self.conn.write(buf)
+            self.transport.write(buf)
             self.bytes_out += len(buf)
 
     @property
@@ -73,8 +283,7 @@ class Link:
         return self._encoder
 
     def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self.conn.close()
+        self.transport.close()
 
 
 class LinkHub:
@@ -88,6 +297,7 @@ class LinkHub:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavlink-reader", daemon=True)
         self.messages = 0
+        self.errors: deque[str] = deque(maxlen=16)  # what went wrong in the reader, for the record
 
     def route(self, link: Link, sysid: int, handler: Handler) -> None:
         self._routes[(self.links.index(link), sysid)] = handler
@@ -101,27 +311,37 @@ class LinkHub:
             self._thread.join(timeout=2.0)
 
     def _run(self) -> None:
-        selector = selectors.DefaultSelector()
-        registered: dict[int, int] = {}
-        for index, link in enumerate(self.links):
-            registered[index] = link.fileno()
-            selector.register(registered[index], selectors.EVENT_READ, index)
         while not self._stop.is_set():
-            for key, _ in selector.select(timeout=0.2):
-                index = key.data
-                link = self.links[index]
-                try:
-                    messages = link.read()
-                except OSError:
-                    messages = []
-                for message in messages:
-                    self._dispatch(index, link, message)
-                fd = link.fileno()  # a TCP link that reconnected has a new socket
-                if fd != registered[index]:
-                    selector.unregister(registered[index])
-                    selector.register(fd, selectors.EVENT_READ, index)
-                    registered[index] = fd
-        selector.close()
+            try:
+                self._once()
+            except Exception as exc:  # never let a bad moment end the reader: note it, go on
+                self.errors.append(f"{type(exc).__name__}: {exc}")
+                time.sleep(0.05)
+
+    def _once(self) -> None:
+        now = time.monotonic()
+        readable: dict[int, int] = {}
+        writable: dict[int, int] = {}
+        wait = 0.2
+        for index, link in enumerate(self.links):
+            transport = link.transport
+            transport.poll(now)
+            wait = min(wait, transport.next_attempt_in(now))
+            fd = transport.fileno()
+            if fd is None:
+                continue
+            (writable if transport.wants_write else readable)[fd] = index
+        if not readable and not writable:
+            time.sleep(max(0.01, wait))
+            return
+        ready_r, ready_w, _ = select.select(list(readable), list(writable), [], max(0.0, wait))
+        for fd in ready_w:
+            self.links[writable[fd]].transport.on_writable()
+        for fd in ready_r:
+            index = readable[fd]
+            link = self.links[index]
+            for message in link.read():
+                self._dispatch(index, link, message)
 
     def _dispatch(self, index: int, link: Link, message: Any) -> None:
         self.messages += 1

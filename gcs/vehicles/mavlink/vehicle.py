@@ -58,6 +58,12 @@ STREAMS: dict[int, float | None] = {
 }
 
 
+HANDOVER_SPEED_MPS = 0.5  # at most this fast relative to the pad when LAND takes over (and "still")
+GROUND_ALT_M = 0.3  # relative altitude under which a landing UAV is on the ground
+STILL_ON_GROUND_S = 5.0  # still on the ground in LAND this long, not declared landed: gcs disarms it
+FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
+
+
 class CommandFailed(Exception):
     """A command the autopilot refused, or never acknowledged."""
 
@@ -71,6 +77,7 @@ class MavlinkTimings:
     stream_before_offboard_s: float = 1.0  # PX4: setpoints streamed before asking for OFFBOARD
     final_descent_m: float = 1.5  # below this a landing UAV switches to the autopilot's LAND
     descent_speed: float = 1.5  # m/s while descending onto the USV under gcs's control (transit.descent_rate)
+    land_radius: float = 1.0  # m: LAND takes over only this close over the pad (transit.land_radius)
     altitude_gain: float = 1.0  # 1/s: vertical speed per metre of altitude error
 
 
@@ -87,10 +94,12 @@ class MavlinkVehicle(Vehicle):
         timings: MavlinkTimings | None = None,
         clock: Callable[[], float] | None = None,
         events: EventSink | None = None,
+        commanded: bool = True,
     ) -> None:
         import time
 
         self.id = uav_id
+        self.commanded = commanded  # False: only listened to (the boat, which follows its own mission)
         self.link = link
         self.sysid, self.compid = sysid, compid
         self.telemetry_hz = telemetry_hz
@@ -114,10 +123,14 @@ class MavlinkVehicle(Vehicle):
         self.battery = math.nan
         self.statustext: deque[tuple[float, int, str]] = deque(maxlen=8)
         self.target_altitude = 10.0
+        self.doing = ""  # the lifecycle step under way, in words (what the vehicle waits for)
+        self._pad = (math.inf, math.inf, -math.inf)  # (offset m, relative speed m/s, when) from track_pad
+        self._handed_over = False  # the landing's last metres are the autopilot's
         self._acks: dict[int, int] = {}  # command -> last result
         self._task: Task | None = None  # the lifecycle step under way (take-off, landing, hold)
         self._streams: Task | None = None  # asking for telemetry, alongside
         self._streams_requested = False
+        self._link_was_ok = False
         self._setpoint_sent_at = -math.inf
         self._hold_stream = False  # PX4: stream zero setpoints while waiting to enter OFFBOARD
         self.time_boot_ms = 0
@@ -174,7 +187,8 @@ class MavlinkVehicle(Vehicle):
         return self.position_seen and self.gps_fix >= 3
 
     def link_ok(self, now: float) -> bool:
-        return now - self.last_heard <= self.timings.link_timeout_s
+        """Heard within the link timeout, on a link that is up (a closed TCP link: at once)."""
+        return self.link.up and now - self.last_heard <= self.timings.link_timeout_s
 
     @property
     def on_ground(self) -> bool:
@@ -190,9 +204,18 @@ class MavlinkVehicle(Vehicle):
             self._apply(self.inbox.popleft(), now)
         if self.autopilot is None:
             return
-        if not self._streams_requested:
+        ok = self.link_ok(now)
+        if ok and not self._link_was_ok and self._streams_requested:
+            # Heard again after a loss (a reconnected link, a restarted autopilot): what it was
+            # asked for may be forgotten, so ask again.
+            self._streams_requested = False
+        self._link_was_ok = ok
+        if not self._streams_requested and ok:
             self._streams_requested = True
             self._streams = self._request_streams_task()
+        if not self.commanded:
+            self._streams = _step(self._streams)
+            return
         if self.stage is Stage.CONNECTING and self.position_seen:
             self.stage = Stage.GROUND if self.on_ground else Stage.TAKEOFF
             if self.stage is Stage.TAKEOFF:  # found in the air (gcs restarted): take it over
@@ -211,6 +234,21 @@ class MavlinkVehicle(Vehicle):
     def flight(self) -> Flight:
         return _FLIGHT[self.stage]
 
+    def waiting_for(self, now: float, said: bool = True) -> str:
+        """What this vehicle waits for before it can cover (shown while the fleet gets ready),
+        with what its autopilot said last (``said``)."""
+        if self.stage is Stage.FLYING:
+            return ""
+        if not self.link.up:
+            return f"the link: {self.link.transport.reason}, retrying"
+        if self.autopilot is None:
+            return f"a heartbeat from sysid {self.sysid}"
+        if not self.link_ok(now):
+            return "the link: silent"
+        doing = self.doing or ("a position fix (GPS and EKF)" if not self.position_ok else self.stage.value)
+        text = self._recent_statustext(now - 5.0) if said else ""
+        return doing + (f" ({text})" if text else "")
+
     def telemetry(self) -> UavTelemetry:
         return UavTelemetry(
             id=self.id,
@@ -228,8 +266,12 @@ class MavlinkVehicle(Vehicle):
     def send_velocity(self, velocity: NDArray[np.float64]) -> None:
         if self.stage is Stage.FLYING:
             self._send_setpoint(velocity, vz_down=self._altitude_hold_vz())
-        elif self.stage is Stage.LANDING and self.rel_alt > self.timings.final_descent_m:
-            self._send_setpoint(velocity, vz_down=self.timings.descent_speed)
+        elif self.stage is Stage.LANDING and not self._handed_over:  # gcs still steers it onto the pad
+            self._send_setpoint(velocity, vz_down=self._descent_vz())
+
+    def track_pad(self, offset: NDArray[np.float64], relative_velocity: NDArray[np.float64]) -> None:
+        """Where the pad is, as seen from this UAV: landing waits until it is over it and still."""
+        self._pad = (float(np.hypot(*offset)), float(np.hypot(*relative_velocity)), self.clock())
 
     def takeoff(self, altitude: float) -> None:
         if self.stage is Stage.GROUND:
@@ -379,16 +421,21 @@ class MavlinkVehicle(Vehicle):
     def _takeoff_task(self, altitude: float) -> Task:
         assert self.autopilot is not None
         ap = self.autopilot
+        self.doing = "a position fix (GPS and EKF)"
         yield from self._wait_until(lambda: self.position_ok)
         if ap.takeoff_mode is not None:  # ArduPilot: GUIDED first (arming from BRAKE or LAND is refused)
+            self.doing = f"{ap.takeoff_mode} mode"
             yield from self._until_done(lambda: self._set_mode(ap.takeoff_mode))
+        self.doing = "arming"
         yield from self._until_done(lambda: self._arm())
         home_amsl = self.alt_amsl - self.rel_alt
         lat, lon = ap.takeoff_latlon_params()
         param7 = ap.takeoff_altitude_param(altitude, home_amsl)
+        self.doing = "take-off"
         yield from self._until_done(
             lambda: self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, lat, lon, param7)
         )
+        self.doing = f"the climb to {altitude:.0f} m"
         yield from self._wait_until(lambda: self.rel_alt >= altitude - 0.5)
         yield from self._enter_velocity_mode()
 
@@ -397,32 +444,79 @@ class MavlinkVehicle(Vehicle):
         ap = self.autopilot
         if ap.setpoints_before_velocity_mode:  # PX4 refuses OFFBOARD without a setpoint stream
             self._hold_stream = True
+            self.doing = f"setpoints streaming before {ap.velocity_mode}"
             yield from self._sleep(self.timings.stream_before_offboard_s)
+        self.doing = f"{ap.velocity_mode} mode"
         yield from self._until_done(lambda: self._set_mode(ap.velocity_mode))
         self._hold_stream = False
+        self.doing = ""
         self.stage = Stage.FLYING
 
     def _arm(self) -> Task:
         yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         yield from self._wait_until(lambda: self.armed, timeout=3.0)
 
+    def _descent_vz(self) -> float:
+        """Down at the descent speed to the hand-over height, then held there (down positive)."""
+        gap = self.rel_alt - self.timings.final_descent_m
+        return min(self.timings.descent_speed, max(-1.0, self.timings.altitude_gain * gap))
+
+    def _over_pad_and_still(self) -> bool:
+        """Within land_radius of the pad and moving with it (at most HANDOVER_SPEED_MPS apart)."""
+        offset, relative_speed, at = self._pad
+        if self.clock() - at > 1.0:  # nobody says where the pad is: by its own velocity alone
+            return float(np.hypot(*self.velocity_ned[:2])) <= HANDOVER_SPEED_MPS
+        return offset <= self.timings.land_radius and relative_speed <= HANDOVER_SPEED_MPS
+
     def _land_here_task(self) -> Task:
         assert self.autopilot is not None
         ap = self.autopilot
+        self.doing = f"{ap.land_mode} mode"
         yield from self._until_done(lambda: self._set_mode(ap.land_mode))
-        yield from self._wait_until(lambda: self.on_ground)
-        self.stage = Stage.GROUND
+        yield from self._until_landed()
 
     def _land_task(self) -> Task:
         assert self.autopilot is not None
         ap = self.autopilot
-        # Descend under gcs's control, tracking the USV, then let the autopilot finish.
-        while self.rel_alt > self.timings.final_descent_m:
-            if self.clock() - self._setpoint_sent_at > 0.1:  # nobody is steering: straight down
-                self._send_setpoint(np.zeros(2), vz_down=self.timings.descent_speed)
+        # Descend under gcs's control, tracking the USV, to the hand-over height; hold there until
+        # over the pad and moving with it: ArduCopter does not declare a landing that touched down
+        # while its position controller still asked for a lean (the brake of a moving copter).
+        self._handed_over = False
+        self.doing = "the descent onto the pad"
+        while not (self.rel_alt <= self.timings.final_descent_m + 0.3 and self._over_pad_and_still()):
+            if self.clock() - self._setpoint_sent_at > 0.1:  # nobody is steering: hold, or straight down
+                self._send_setpoint(np.zeros(2), vz_down=self._descent_vz())
             yield
+        self._handed_over = True
+        self.doing = f"{ap.land_mode} mode"
         yield from self._until_done(lambda: self._set_mode(ap.land_mode))
-        yield from self._wait_until(lambda: self.on_ground)
+        yield from self._until_landed()
+
+    def _until_landed(self) -> Task:
+        """Wait for the autopilot to say it is on the ground; if it sits there, still, in its land
+        mode for STILL_ON_GROUND_S without saying so (its land detector never fires), disarm it."""
+        self.doing = "the land detector"
+        still_since: float | None = None
+        while not self.on_ground:
+            now = self.clock()
+            # Still: at rest on the ground, or riding with the pad (a boat's deck moves).
+            speed = float(np.hypot(*self.velocity_ned[:2]))
+            if now - self._pad[2] <= 1.0:
+                speed = min(speed, self._pad[1])
+            still = self.rel_alt < GROUND_ALT_M and speed <= HANDOVER_SPEED_MPS and abs(self.velocity_ned[2]) < 0.3
+            still_since = (still_since if still_since is not None else now) if still else None
+            if still_since is not None and now - still_since >= STILL_ON_GROUND_S:
+                why = f"on the ground for {STILL_ON_GROUND_S:.0f} s in {self.mode} without the autopilot declaring it"
+                self._events(self.id, "disarmed", f"disarmed by gcs: {why}")
+                try:
+                    yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM)
+                    yield from self._wait_until(lambda: not self.armed, timeout=3.0)
+                except CommandFailed:
+                    still_since = None  # refused: keep watching, try again later
+                    continue
+                break
+            yield
+        self.doing = ""
         self.stage = Stage.GROUND
 
 

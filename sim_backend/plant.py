@@ -1,0 +1,516 @@
+"""The one vehicle plant of both mocks.
+
+``gcs run --mock`` (``sim_backend.kinematic``) and the MAVLink mock vehicles of ``gcs sim``
+(``sim_backend.server``) both move their vehicles with this: per row a vehicle profile
+(``sim_backend.profiles``: ideal, arducopter, px4), a motion law set by whoever plays the
+autopilot (``Law``), the velocity setpoint in effect, and the configured disturbance as wind.
+
+Positions are in the shared ENU frame (x east, y north, z up, metres). Rows with the ``ideal``
+profile move exactly as eq. (1) says, p' = u + xi, all at once with numpy. The others go
+through their profile's velocity loop (shaper, position reference, PI, tilt limit, tilt lag,
+drag; see ``sim_backend.profiles``), integrated at ``physics_hz``, one row after the other in
+plain complex arithmetic (x + iy): for the few to few hundred vehicles a mock hosts that is
+several times faster than numpy, whose per-call cost dominates arrays of eight (measured:
+docs/performance.md). The wind xi is added to the ground velocity on top of the vehicle's own:
+it is what the autopilot's loops do not see and so do not reject.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim_backend.disturbance import RotatingWind
+from sim_backend.profiles import IDEAL, VehicleProfile
+
+INTEGRAL_MAX = 10.0  # m/s^2, ArduPilot's PSC_NE_VEL_IMAX
+
+
+class Law(enum.IntEnum):
+    """How a vehicle moves: what its autopilot's current mode makes of it."""
+
+    GROUND = 0  # disarmed on the ground (or a pad): not moving on its own
+    VELOCITY = 1  # follow the velocity setpoint (GUIDED, OFFBOARD, the mock in flight)
+    HOLD = 2  # brake to a stop and hold position and altitude (BRAKE, Hold)
+    CLIMB = 3  # take-off: up to the target altitude, holding position
+    DESCEND = 4  # LAND: down to the ground, braking and holding position; then the land detector
+    CRUISE = 5  # a boat on its mission: a constant velocity
+
+
+# Plain ints for the per-row loop (an enum member lookup costs as much as the comparison).
+_GROUND, _VELOCITY, _HOLD, _CLIMB, _DESCEND, _CRUISE = (int(law) for law in Law)
+
+
+def sqrt_controller(error: float, p: float, limit: float) -> float:
+    """ArduPilot's square-root controller on an error's length: linear (gain p) near zero, then
+    the rate from which a constant ``limit`` brings the error to zero, sqrt(2 limit (e - e0 / 2))."""
+    linear = limit / (p * p)
+    if error > linear:
+        return math.sqrt(2.0 * limit * (error - 0.5 * linear))
+    return p * error
+
+
+class _Loop:
+    """One row's profile numbers, as plain floats, and its velocity loop's state (complex x + iy)."""
+
+    __slots__ = (
+        "accel",
+        "accel_z",
+        "ad",
+        "climb",
+        "delay",
+        "descent",
+        "drag",
+        "gain",
+        "ground_s",
+        "integral",
+        "jerk",
+        "land_alt",
+        "land_brake_delay",
+        "land_elapsed",
+        "land_lean",
+        "land_speed",
+        "land_spool",
+        "land_trigger",
+        "land_v0",
+        "last_pos_err",
+        "last_v_err",
+        "lean",
+        "limit",
+        "max_speed",
+        "on_ground_s",
+        "p_own",
+        "p_ref",
+        "pos_p",
+        "shaped",
+        "tau",
+        "thrust",
+        "v",
+        "vd",
+        "vel_i",
+        "vel_p",
+    )
+
+    def __init__(self, p: VehicleProfile, xy: complex) -> None:
+        self.delay, self.shaped = p.delay_s, p.shaped
+        self.accel, self.jerk = p.accel_max, p.jerk_max
+        self.gain = p.jerk_max / p.accel_max if p.shaped else 0.0
+        self.pos_p, self.vel_p, self.vel_i = p.pos_p, p.vel_p, p.vel_i
+        self.lean, self.tau, self.drag, self.max_speed = p.lean_accel_max, p.attitude_tau_s, p.drag, p.max_speed
+        self.climb, self.descent, self.accel_z = p.climb_rate, p.descent_rate, p.accel_z
+        self.land_speed, self.land_alt = p.land_speed, p.land_alt_low
+        self.land_lean, self.land_trigger = p.land_lean_accel, p.land_trigger_s
+        self.land_brake_delay, self.land_spool = p.land_brake_delay_s, p.land_spool_s
+        self.land_v0, self.land_elapsed = 0j, 0.0  # LAND: the velocity it came in with, time since
+        self.reset(xy)
+
+    def reset(self, xy: complex) -> None:
+        """At rest at xy: the shaper's velocity and acceleration (vd, ad), the position reference
+        (p_ref, integrating vd), where the autopilot thinks it is (p_own: the wind's drift unseen),
+        the PI's integral, the tilt's horizontal acceleration (thrust), the own velocity v."""
+        self.vd = self.ad = self.integral = self.thrust = self.v = 0j
+        self.p_ref = self.p_own = xy
+        # Anti-windup, as ArduPilot's: while the tilt limits the request, the reference and the
+        # integral do not advance along the limited direction (``limit``, a unit vector, or 0).
+        self.limit = self.last_pos_err = self.last_v_err = 0j
+        self.ground_s = 0.0  # seconds on the ground with the land detector's conditions met
+        self.on_ground_s = 0.0  # seconds on the ground (in LAND)
+
+
+class VehiclePlant:
+    """State of n vehicles, each with its own profile (``profiles[i]``)."""
+
+    def __init__(
+        self,
+        position: NDArray[np.float64],
+        profiles: Sequence[VehicleProfile] | None,
+        wind: RotatingWind,
+        physics_hz: float = 100.0,
+    ) -> None:
+        self.position = np.array(position, dtype=float).reshape(-1, 3)
+        n = self.position.shape[0]
+        self.profiles = list(profiles) if profiles else [IDEAL] * n
+        if len(self.profiles) != n:
+            raise ValueError(f"{n} vehicles but {len(self.profiles)} profiles")
+        self.wind = wind
+        self.physics_hz = float(physics_hz)
+        self.ideal = np.array([p.ideal for p in self.profiles], dtype=bool)
+        self._max_speed = np.array([p.max_speed for p in self.profiles])
+        self._climb_rate = np.array([p.climb_rate for p in self.profiles])
+        self._descent_rate = np.array([p.descent_rate for p in self.profiles])
+        self.velocity = np.zeros((n, 3))  # the vehicle's own velocity (what its autopilot controls)
+        self.ground_velocity = np.zeros((n, 3))  # own velocity plus the wind, while airborne
+        self.law = np.full(n, int(Law.GROUND))
+        self.setpoint = np.zeros((n, 3))  # velocity setpoint in effect (after its delay)
+        self.target_altitude = np.zeros(n)
+        self.cruise = np.zeros((n, 3))
+        self.on_ground = self.position[:, 2] <= 0.0  # in contact with the surface
+        self.touched_down = np.zeros(n, dtype=bool)  # contact made during the last advance
+        self.landed = np.zeros(n, dtype=bool)  # the land detector fired during the last advance
+        self.lean_request = np.zeros(n)  # |acceleration| the position controller asks for, m/s^2
+        self._loops = [_Loop(p, complex(x, y)) for p, (x, y) in zip(self.profiles, self.position[:, :2], strict=True)]
+        self._uncapped = bool(np.isinf(self._max_speed).all())
+        self._all_ideal = bool(self.ideal.all())
+        self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
+        self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
+        self._track_p = np.zeros(n, dtype=complex)
+        self._track_v = np.zeros(n, dtype=complex)
+        self._pending: dict[int, deque[tuple[float, NDArray[np.float64]]]] = {}
+
+    @property
+    def n(self) -> int:
+        return self.position.shape[0]
+
+    # -- what the autopilot side does ------------------------------------------------------------
+
+    def command_velocity(self, i: int, velocity_enu: NDArray[np.float64], now: float) -> None:
+        """A velocity setpoint (ENU, m/s; 2 or 3 components), in effect after the profile's delay."""
+        if self._loops[i].delay <= 0.0 and i not in self._pending:  # at once (called every tick: kept cheap)
+            sp = self.setpoint[i]
+            sp[0], sp[1] = velocity_enu[0], velocity_enu[1]
+            sp[2] = velocity_enu[2] if len(velocity_enu) > 2 else 0.0
+            return
+        v = np.zeros(3)
+        given = np.asarray(velocity_enu, dtype=float).ravel()
+        v[: given.shape[0]] = given
+        self._pending.setdefault(i, deque()).append((now + self._loops[i].delay, v))
+
+    def clear_setpoint(self, i: int) -> None:
+        self._pending.pop(i, None)
+        self.setpoint[i] = 0.0
+
+    def set_law(self, i: int, law: Law) -> None:
+        """Change row i's motion law (a mode change, a take-off, a landing)."""
+        before = int(self.law[i])
+        self.law[i] = int(law)
+        if law is not Law.VELOCITY:
+            self.clear_setpoint(i)
+        if law in (Law.GROUND, Law.CRUISE) or before in (Law.GROUND, Law.CRUISE):
+            self._reset_loop(i)
+        loop = self._loops[i]
+        if law is not Law.DESCEND:
+            loop.ground_s = loop.on_ground_s = 0.0
+        elif before != int(Law.DESCEND):  # LAND begins: it keeps its velocity for its brake delay
+            loop.land_v0, loop.land_elapsed = loop.v, 0.0
+        if law not in (Law.HOLD, Law.CLIMB, Law.DESCEND):
+            self._tracking[i] = False
+
+    def track(self, rows: NDArray[np.intp], position: NDArray[np.float64], velocity: NDArray[np.float64]) -> None:
+        """Hold these rows over a moving target (a precision landing onto the boat's pad)."""
+        position, velocity = np.asarray(position, dtype=float), np.asarray(velocity, dtype=float)
+        self._tracking[rows] = True
+        self._track_p[rows] = position[..., 0] + 1j * position[..., 1]
+        self._track_v[rows] = velocity[..., 0] + 1j * velocity[..., 1]
+
+    def carry(self, rows: NDArray[np.intp], displacement: NDArray[np.float64]) -> None:
+        """Move rows standing on something that moves (the boat's deck); their autopilots see it."""
+        d = np.broadcast_to(np.asarray(displacement, dtype=float), (len(rows), 2))
+        self.position[rows, :2] += d
+        for i, (dx, dy) in zip(np.atleast_1d(rows).tolist(), d.tolist(), strict=True):
+            self._loops[i].p_own += complex(dx, dy)
+
+    def place(self, i: int, position: NDArray[np.float64]) -> None:
+        """Put row i somewhere (a start, a reset), at rest."""
+        self.position[i] = position
+        self._reset_loop(i)
+
+    def _reset_loop(self, i: int) -> None:
+        self._loops[i].reset(complex(self.position[i, 0], self.position[i, 1]))
+        self.velocity[i] = 0.0
+        self.ground_velocity[i] = 0.0
+        self.lean_request[i] = 0.0
+
+    # -- integration ----------------------------------------------------------------------------
+
+    def advance(self, now: float, dt: float, wind_t: float, substeps: int = 1) -> None:
+        """Integrate dt from clock time ``now`` (that of the setpoints); the wind's time is wind_t.
+
+        Ideal rows, and rows not flying (on the ground, a boat), move in one step: their
+        kinematics are exact over a held command, the wind integrated over it by the midpoint
+        rule on ``substeps`` points. Rows with a profile's dynamics are integrated in steps of at
+        most 1 / physics_hz, their delayed setpoints taking effect at the step they fall due.
+        """
+        if self.touched_down.any():
+            self.touched_down[:] = False
+        if self.landed.any():
+            self.landed[:] = False
+        if dt <= 0:
+            return
+        if self._all_ideal:
+            dynamic = self._none
+            rest = self._every
+        else:
+            dynamic = ~self.ideal & (self.law != _GROUND) & (self.law != _CRUISE)
+            rest = ~dynamic
+        if rest.any():
+            self._apply_due(now, rest)
+            k = max(1, substeps)
+            midpoints = wind_t + (dt / k) * (np.arange(k) + 0.5)
+            drift = self.wind.at(midpoints).sum(axis=0) * (dt / k)
+            self._ideal_step(dt, drift, rest)
+        if dynamic.any():
+            self._dynamic_steps(now, dt, wind_t, np.flatnonzero(dynamic))
+
+    def _apply_due(self, now: float, rows: NDArray[np.bool_]) -> None:
+        if not self._pending:
+            return
+        for i in [i for i in self._pending if rows[i]]:
+            queue = self._pending[i]
+            while queue and queue[0][0] <= now + 1e-9:
+                self.setpoint[i] = queue.popleft()[1]
+            if not queue:
+                del self._pending[i]
+
+    def _ideal_step(self, h: float, drift: NDArray[np.float64], rows: NDArray[np.bool_]) -> None:
+        """One exact step of h seconds for ``rows``; ``drift`` is the wind's displacement over it."""
+        law = self.law
+        if (rows is self._every or rows.all()) and (law == _VELOCITY).all() and not self._tracking.any():  # usual
+            v = self.setpoint
+            if not self._uncapped:
+                speed = np.hypot(v[:, 0], v[:, 1])
+                v = v.copy()
+                v[:, :2] *= np.minimum(1.0, self._max_speed / np.maximum(speed, 1e-12))[:, None]
+            self.velocity = v.copy()
+            ground = v.copy()
+            ground[:, :2] += drift / h
+            self.ground_velocity = ground
+            self.position += ground * h
+            np.maximum(self.position[:, 2], 0.0, out=self.position[:, 2])
+            return
+        grounded = rows & (law == Law.GROUND)
+        cruising = rows & (law == Law.CRUISE)
+        flying = rows & (law == Law.VELOCITY)
+        climbing = rows & (law == Law.CLIMB)
+        descending = rows & (law == Law.DESCEND)
+        holding = rows & (law == Law.HOLD)
+        z = self.position[:, 2]
+        gap = self.target_altitude - z
+        v = np.zeros((self.n, 3))
+        v[flying] = self.setpoint[flying]
+        speed = np.hypot(v[:, 0], v[:, 1])
+        over = flying & (speed > self._max_speed)
+        v[over, :2] *= (self._max_speed[over] / speed[over])[:, None]
+        v[climbing, 2] = np.clip(gap[climbing] / h, -self._climb_rate[climbing], self._climb_rate[climbing])
+        v[holding, 2] = np.clip(gap[holding], -1.0, 1.0)
+        v[descending, 2] = np.maximum(-self._descent_rate[descending], -z[descending] / h)
+        v[cruising] = self.cruise[cruising]
+        tracked = rows & self._tracking & ~grounded
+        v[tracked, 0], v[tracked, 1] = self._track_v[tracked].real, self._track_v[tracked].imag
+        ground = v.copy()
+        airborne = rows & ~grounded & ~cruising
+        ground[airborne, :2] += drift / h
+        self.velocity[rows] = v[rows]
+        self.ground_velocity[rows] = ground[rows]
+        self.position[rows] += ground[rows] * h
+        if tracked.any():  # exactly over the target
+            target = self._track_p[tracked] + self._track_v[tracked] * h
+            self.position[tracked, 0], self.position[tracked, 1] = target.real, target.imag
+            self._track_p[tracked] = target
+        below = rows & (self.position[:, 2] <= 1e-9) & ~cruising
+        self.position[below, 2] = 0.0
+        landed = below & descending
+        self.touched_down |= landed
+        self.landed |= landed  # an ideal autopilot declares its landing at once
+        self.on_ground[rows] = below[rows]
+        for i in np.flatnonzero(landed):
+            self.set_law(int(i), Law.GROUND)
+
+    def _dynamic_steps(self, now: float, dt: float, wind_t: float, rows: NDArray[np.intp]) -> None:
+        """The profiles' loops (sim_backend.profiles) for ``rows``, in steps of 1 / physics_hz."""
+        steps = max(1, math.ceil(dt * self.physics_hz - 1e-9))
+        h = dt / steps
+        wind = self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)])
+        idx = rows.tolist()
+        laws = self.law[rows].tolist()
+        positions = self.position[rows].tolist()
+        target_alt = self.target_altitude[rows].tolist()
+        if self._tracking[rows].any():
+            tracking = self._tracking[rows].tolist()
+            track_p, track_v = self._track_p[rows].tolist(), self._track_v[rows].tolist()
+        else:
+            tracking, track_p, track_v = [False] * len(idx), [0j] * len(idx), [0j] * len(idx)
+        on_ground = self.on_ground[rows].tolist()
+        vz_before = self.velocity[rows, 2].tolist()
+        velocity_law, climb_law, descend_law, hold_law = _VELOCITY, _CLIMB, _DESCEND, _HOLD
+        out_v, out_ground, leans, landed_rows, touched_rows = [], [], [], [], []
+        sqrt = math.sqrt
+        for k, i in enumerate(idx):
+            r = self._loops[i]
+            law = laws[k]
+            vd, ad, p_ref, p_own, integral, thrust, v = r.vd, r.ad, r.p_ref, r.p_own, r.integral, r.thrust, r.v
+            limit, last_pos_err, last_v_err = r.limit, r.last_pos_err, r.last_v_err
+            x, y, z = positions[k]
+            p = complex(x, y)
+            queue = self._pending.get(i)
+            sp = self.setpoint[i]
+            v_in, vz_in = complex(sp[0], sp[1]), float(sp[2])
+            grounded_s, stuck, landed = r.ground_s, on_ground[k] and law == descend_law, False
+            tp, tv, tracked = track_p[k], track_v[k], tracking[k]
+            # The profile's numbers as locals, and what the loop needs of them per step.
+            shaped, accel, jerk, gain, max_speed = r.shaped, r.accel, r.jerk, r.gain, r.max_speed
+            shaper_linear = jerk / (gain * gain) if shaped else 0.0  # sqrt_controller's linear range
+            pos_p, pos_linear = r.pos_p, (accel / (r.pos_p * r.pos_p) if r.pos_p > 0 else 0.0)
+            vel_p, i_step, lean, drag = r.vel_p, r.vel_i * h, r.lean, r.drag
+            alpha = min(1.0, h / r.tau) if r.tau > 0 else 1.0
+            jerk_step, capped = jerk * h, max_speed < math.inf
+            climb, descent, land_speed, land_alt = r.climb, r.descent, r.land_speed, r.land_alt
+            land_lean, land_trigger, spool, on_ground_s = (
+                r.land_lean,
+                r.land_trigger - 1e-9,
+                r.land_spool,
+                r.on_ground_s,
+            )
+            accel_z_step = r.accel_z * h
+            land_elapsed, land_v0, brake_delay = r.land_elapsed, r.land_v0, r.land_brake_delay
+            alt = target_alt[k]
+            request = 0j
+            vz = vz_before[k]
+            for s in range(steps):
+                if queue:  # a delayed setpoint falls due
+                    t_s = now + s * h + 1e-9
+                    while queue and queue[0][0] <= t_s:
+                        sp = queue.popleft()[1]
+                        v_in, vz_in = complex(sp[0], sp[1]), float(sp[2])
+                if law == velocity_law:
+                    target = v_in
+                elif law == descend_law and land_elapsed < brake_delay:  # LAND brakes late
+                    target = land_v0
+                    land_elapsed += h
+                else:
+                    target = 0j
+                if capped and abs(target) > max_speed:
+                    target *= max_speed / abs(target)
+                # The shaper: a jerk- and acceleration-limited desired velocity.
+                if tracked:
+                    vd, ad = tv, 0j
+                elif shaped:
+                    err = target - vd
+                    err_n = abs(err)
+                    if err_n > 1e-12:  # sqrt_controller(err_n, gain, jerk), capped
+                        if err_n > shaper_linear:
+                            want = sqrt(2.0 * jerk * (err_n - 0.5 * shaper_linear))
+                        else:
+                            want = gain * err_n
+                        want = min(want, accel, err_n / h)
+                        change = err * (want / err_n) - ad
+                    else:
+                        change = -ad
+                    change_n = abs(change)
+                    if change_n > jerk_step:
+                        change *= jerk_step / change_n
+                    ad += change
+                    dv = ad * h
+                    if limit:  # not along the limit while that would grow the velocity error
+                        along = (dv * limit.conjugate()).real
+                        if along > 0 and (last_v_err * limit.conjugate()).real > 0:
+                            dv -= along * limit
+                    vd += dv
+                else:
+                    vd, ad = target, 0j
+                if tracked:
+                    p_ref = tp
+                else:
+                    dp = vd * h
+                    if limit:  # nor the position reference, while that would grow its error
+                        along = (dp * limit.conjugate()).real
+                        if along > 0 and (last_pos_err * limit.conjugate()).real > 0:
+                            dp -= along * limit
+                    p_ref += dp
+                # The position loop back onto the reference (sqrt_controller), the PI velocity loop.
+                v_target = vd
+                if pos_p > 0:
+                    pos_err = last_pos_err = p_ref - p_own
+                    pos_n = abs(pos_err)
+                    if pos_n > 1e-12:
+                        if pos_n > pos_linear:
+                            v_target += pos_err * (sqrt(2.0 * accel * (pos_n - 0.5 * pos_linear)) / pos_n)
+                        else:
+                            v_target += pos_p * pos_err
+                v_err = last_v_err = v_target - v
+                di = i_step * v_err
+                if limit:
+                    along = (di * limit.conjugate()).real
+                    if along > 0:
+                        di -= along * limit
+                integral += di
+                if abs(integral) > INTEGRAL_MAX:
+                    integral *= INTEGRAL_MAX / abs(integral)
+                request = ad + vel_p * v_err + integral
+                request_n = abs(request)
+                if request_n > lean:
+                    limit = request / request_n
+                    request *= lean / request_n
+                    request_n = lean
+                else:
+                    limit = 0j
+                # The tilt follows with a lag; the airframe flies against drag.
+                thrust += (request - thrust) * alpha
+                v += (thrust - drag * abs(v) * v) * h
+                if stuck:  # on the surface: friction holds it, the controller keeps asking
+                    v = 0j
+                    p += v * h
+                else:
+                    p += (v + wind[s]) * h
+                p_own += v * h
+                if tracked:
+                    tp += tv * h
+                # Vertical: direct (the vertical loops are not what coverage depends on).
+                if law == velocity_law:
+                    vz = vz_in
+                elif law == climb_law:
+                    vz = max(-climb, min(climb, (alt - z) / h))
+                elif law == hold_law:
+                    vz = max(-1.0, min(1.0, alt - z))
+                elif stuck:
+                    vz = 0.0
+                else:  # LAND: to its descent rate from whatever it was doing, at accel_z
+                    wanted = -(descent if z > land_alt else land_speed)
+                    vz = max(vz - accel_z_step, min(vz + accel_z_step, wanted), -z / h)
+                z += vz * h
+                if z <= 1e-9:
+                    z = 0.0
+                    if law == descend_law and not stuck:
+                        stuck = True
+                        touched_rows.append(i)
+                # The land detector: on the ground, and no large lean asked for, for a while.
+                if stuck:
+                    on_ground_s += h  # its throttle winds down to the lower limit first
+                    quiet = request_n <= land_lean and on_ground_s >= spool
+                    grounded_s = grounded_s + h if quiet else 0.0
+                    if grounded_s >= land_trigger:
+                        landed = True
+                        break
+            r.vd, r.ad, r.p_ref, r.p_own, r.integral, r.thrust, r.v = vd, ad, p_ref, p_own, integral, thrust, v
+            r.limit, r.last_pos_err, r.last_v_err = limit, last_pos_err, last_v_err
+            r.ground_s, r.land_elapsed, r.on_ground_s = grounded_s, land_elapsed, on_ground_s
+            positions[k] = [p.real, p.imag, z]
+            track_p[k], on_ground[k] = tp, stuck
+            out_v.append([v.real, v.imag, vz])
+            g = v if stuck else v + wind[-1]
+            out_ground.append([g.real, g.imag, vz])
+            leans.append(abs(request))
+            if queue is not None and not queue:
+                del self._pending[i]
+            self.setpoint[i] = sp
+            if landed:
+                landed_rows.append(i)
+        # Back into the arrays.
+        self.position[rows] = positions
+        self.velocity[rows] = out_v
+        self.ground_velocity[rows] = out_ground
+        self.on_ground[rows] = on_ground
+        if any(tracking):
+            self._track_p[rows] = track_p
+        self.lean_request[rows] = leans
+        self.touched_down[touched_rows] = True
+        for i in landed_rows:
+            self.landed[i] = True
+            self.set_law(i, Law.GROUND)
+
+
+__all__ = ["Law", "VehiclePlant", "sqrt_controller"]

@@ -1,0 +1,137 @@
+"""The one plant of both mocks: exact kinematics for ideal vehicles, the profiles' limits, and
+ArduCopter's land detector."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_backend.disturbance import RotatingWind
+from sim_backend.plant import Law, VehiclePlant
+from sim_backend.profiles import ARDUCOPTER, IDEAL, PX4
+
+CALM = RotatingWind(0.0, 0.0)
+
+
+def flying(profile, n=1, wind=CALM, altitude=10.0) -> VehiclePlant:
+    plant = VehiclePlant(np.tile([0.0, 0.0, altitude], (n, 1)), [profile] * n, wind, physics_hz=100.0)
+    for i in range(n):
+        plant.set_law(i, Law.VELOCITY)
+    plant.target_altitude[:] = altitude
+    return plant
+
+
+def run(plant: VehiclePlant, seconds: float, dt: float = 0.02, t0: float = 0.0, each=None) -> float:
+    t = t0
+    for _ in range(round(seconds / dt)):
+        if each is not None:
+            each(t)
+        plant.advance(t, dt, t)
+        t += dt
+    return t
+
+
+def test_an_ideal_vehicle_moves_exactly_as_eq_1_says():
+    """p(t + dt) = p(t) + u dt + the integral of xi, for any held u (the midpoint rule is exact
+    for the rotating wind's integral to its quadrature order)."""
+    wind = RotatingWind(20.0, math.pi)
+    plant = flying(IDEAL, wind=wind)
+    u = np.array([3.0, -4.0])
+    plant.command_velocity(0, u, 0.0)
+    plant.advance(0.0, 0.02, 0.0, substeps=10)
+    drift = 20.0 / math.pi * np.array([math.sin(math.pi * 0.02), 1.0 - math.cos(math.pi * 0.02)])
+    assert plant.position[0, :2] == pytest.approx(u * 0.02 + drift, rel=1e-5)
+
+
+def test_arducopter_answers_late_and_with_limited_acceleration_and_jerk():
+    plant = flying(ARDUCOPTER)
+    plant.command_velocity(0, np.array([10.0, 0.0]), 0.0)
+    speeds = []
+    run(plant, 8.0, each=lambda t: speeds.append(plant.velocity[0, 0]))
+    v = np.array(speeds)
+    assert np.all(np.abs(v[: int(ARDUCOPTER.delay_s / 0.02)]) < 1e-12)  # nothing before the delay
+    accel = np.diff(v) / 0.02
+    assert accel.max() <= ARDUCOPTER.lean_accel_max + 1e-9  # the tilt limit
+    assert accel.max() == pytest.approx(2.5, abs=0.4)  # in practice the shaper's WPNAV_ACCEL
+    jerk = np.diff(accel[: int(0.6 / 0.02)]) / 0.02  # the start: jerk limited
+    assert jerk.max() <= 2 * ARDUCOPTER.jerk_max
+    assert v[-1] == pytest.approx(10.0, abs=0.3)  # SITL: 10.15 at that time
+
+
+def test_px4_takes_setpoints_without_a_shaper():
+    """Its velocity PID acts on the whole step at once: 63 % within 1 / MPC_XY_VEL_P_ACC plus its
+    delay and tilt lag, where ArduCopter's shaper takes 1.5 s."""
+    plant = flying(PX4)
+    plant.command_velocity(0, np.array([2.0, 0.0]), 0.0)
+    run(plant, PX4.delay_s + PX4.attitude_tau_s + 1.0 / PX4.vel_p)
+    assert plant.velocity[0, 0] > 0.63 * 2.0
+    run(plant, 6.0, t0=1.0)
+    assert plant.velocity[0, 0] == pytest.approx(2.0, abs=0.05)
+
+
+def land(plant: VehiclePlant, seconds: float, t0: float = 0.0) -> list[float]:
+    """Switch to LAND now and run; the times the land detector fired (at most one)."""
+    plant.set_law(0, Law.DESCEND)
+    fired = []
+    run(plant, seconds, t0=t0, each=lambda t: fired.append(t) if plant.landed[0] else None)
+    return fired
+
+
+def switched_to_land_on_the_way_down(speed: float) -> list[float]:
+    """Descending at 1.5 m/s after the boat, moving at ``speed``, switched to LAND at 1.5 m."""
+    plant = flying(ARDUCOPTER, altitude=4.0)
+    t = 0.0
+    while plant.position[0, 2] > 1.5:
+        plant.command_velocity(0, np.array([speed, 0.0, -1.5]), t)
+        t = run(plant, 0.05, t0=t)
+    assert plant.velocity[0, 0] == pytest.approx(speed, abs=0.3)
+    fired = land(plant, 60.0, t0=t)
+    if not fired:
+        assert plant.on_ground[0] and plant.law[0] == Law.DESCEND  # down, armed, in LAND
+        assert plant.lean_request[0] > ARDUCOPTER.land_lean_accel  # and still asking for a lean
+    return fired
+
+
+def test_a_copter_switched_to_land_while_moving_never_declares_its_landing():
+    """SITL: at about 3 m/s it touched down before its brake had ended and never landed."""
+    assert switched_to_land_on_the_way_down(3.0) == []
+
+
+def test_one_that_came_in_slower_lands():
+    assert len(switched_to_land_on_the_way_down(1.0)) == 1
+
+
+def test_a_copter_still_over_its_spot_lands_once_its_throttle_is_down_and_a_second_has_passed():
+    plant = flying(ARDUCOPTER, altitude=1.5)
+    t = run(plant, 2.0)
+    plant.set_law(0, Law.DESCEND)
+    touched, fired = [], []
+
+    def watch(t: float) -> None:
+        if plant.touched_down[0]:
+            touched.append(t)
+        if plant.landed[0]:
+            fired.append(t)
+
+    run(plant, 10.0, t0=t, each=watch)
+    assert len(touched) == 1 and len(fired) == 1 and plant.law[0] == Law.GROUND
+    wait = ARDUCOPTER.land_spool_s + ARDUCOPTER.land_trigger_s
+    assert fired[0] - touched[0] == pytest.approx(wait, abs=0.05)
+
+
+def test_an_ideal_vehicle_lands_as_it_touches_down():
+    plant = flying(IDEAL, altitude=1.0)
+    fired = land(plant, 2.0)
+    assert fired and fired[0] == pytest.approx(1.0 / IDEAL.descent_rate - 0.02, abs=0.021)
+
+
+def test_a_mixed_fleet_steps_each_vehicle_by_its_own_profile():
+    plant = VehiclePlant(np.tile([0.0, 0.0, 10.0], (3, 1)), [IDEAL, ARDUCOPTER, PX4], CALM, physics_hz=100.0)
+    for i in range(3):
+        plant.set_law(i, Law.VELOCITY)
+        plant.command_velocity(i, np.array([0.0, 4.0]), 0.0)
+    run(plant, 0.5)
+    vy = plant.velocity[:, 1]
+    assert vy[0] == 4.0 and 0.0 < vy[1] < vy[2] < 4.0  # ideal at once, PX4 quicker than ArduCopter
