@@ -1,11 +1,15 @@
-# Four ArduCopter SITL instances, flown by gcs (docs/sitl.md):
-#   sim_vehicle.py -v ArduCopter --count 4 --auto-sysid --location CMAC --no-mavproxy
+# Four ArduCopter SITL instances, flown by gcs (docs/sitl.md), their homes inside the flood:
+#   sim_vehicle.py -v ArduCopter --count 4 --auto-sysid --no-mavproxy \
+#       --custom-location=-35.3619091,149.1663302,584,0 --auto-offset-line 90,5
 #   gcs run --fleet examples/fleet-ardupilot-sitl.yaml
+# (or one instance each: arducopter --model quad --defaults copter.parm -I N \
+#      --home -35.3619091,149.16633+0.0000550*N,584,0)
 #
 # Instance N listens on TCP 5760 + 10 N and has system id N + 1 (--auto-sysid); gcs connects to
-# each directly. The vehicles start where SITL puts them (CMAC, the origin below); the `start`
-# keys below are used only by the in-process mock (--mock). Gains are for a real velocity loop:
-# see docs/sitl.md for what they were measured against and why k = 40 is not one of them.
+# each directly. The homes are (100, 150), (105, 150), (110, 150) and (115, 150) m from the origin
+# below (CMAC): in the flood, 5 m apart, on the USV's start; the `start` keys say the same for the
+# in-process mock (--mock, where sim.vehicle gives them ArduCopter's measured response). Gains:
+# see docs/sitl.md for what they do on a real velocity loop.
 
 region:
   polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
@@ -61,8 +65,11 @@ mavlink:
 
 origin: {lat: -35.363261, lon: 149.165230, alt: 584.0}   # SITL's CMAC home
 
+sim:
+  vehicle: arducopter      # --mock: the response fitted to ArduCopter SITL (docs/sitl.md)
+
 uavs:
-  - {id: uav1, start: [60, 100], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5760", sysid: 1}
-  - {id: uav2, start: [130, 70], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5770", sysid: 2}
-  - {id: uav3, start: [200, 90], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5780", sysid: 3}
-  - {id: uav4, start: [270, 120], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5790", sysid: 4}
+  - {id: uav1, start: [100, 150], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5760", sysid: 1}
+  - {id: uav2, start: [105, 150], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5770", sysid: 2}
+  - {id: uav3, start: [110, 150], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5780", sysid: 3}
+  - {id: uav4, start: [115, 150], autopilot: ardupilot, endpoint: "tcp:127.0.0.1:5790", sysid: 4}

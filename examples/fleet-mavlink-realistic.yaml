@@ -2,11 +2,11 @@
 #   gcs sim --fleet examples/fleet-mavlink-realistic.yaml          # the vehicles (add --fast to skip the EKF wait)
 #   gcs run --fleet examples/fleet-mavlink-realistic.yaml          # the fleet
 #
-# The mock vehicles respond to a velocity setpoint as ArduPilot SITL was seen to (MAVLINK.md): a
-# first-order response with a 0.6 s time constant after a 0.1 s dead time, a 12 m/s limit, a
-# 40 s wait for the EKF, 10 m climbed in about 9 s. Against that, the paper's k = 40 at 100 Hz
-# would oscillate: the gains here are meant for real autopilots (docs/sitl.md shows the
-# measurements behind them). The region, density, USV and schedule are fleet.yaml's; the
+# The mock vehicles answer a velocity setpoint as the autopilots do: the ArduCopters with the
+# response fitted to real ArduCopter SITL (sim.vehicle: arducopter), the PX4s with PX4's
+# documented defaults (vehicle: px4); a 40 s wait for the EKF, 10 m climbed in about 9 s.
+# Against that the paper's k = 40 would limit-cycle, and so does k = 4 (docs/sitl.md has the
+# measurements). The region, density, USV and schedule are fleet.yaml's; the
 # disturbance is what a real velocity loop leaves of wind (it rejects the steady part): gusts.
 #
 region:

@@ -1,11 +1,13 @@
-# Four PX4 SITL instances (Gazebo), flown by gcs (docs/sitl.md):
+# Four PX4 SITL instances (Gazebo), flown by gcs (docs/sitl.md), spawned inside the flood:
 #   for i in 0 1 2 3; do PX4_SYS_AUTOSTART=4001 PX4_SIM_MODEL=gz_x500 \
-#       PX4_GZ_MODEL_POSE="0,$((3 * i))" ./build/px4_sitl_default/bin/px4 -i $i & done
+#       PX4_GZ_MODEL_POSE="$((100 + 5 * i)),150" ./build/px4_sitl_default/bin/px4 -i $i & done
 #   gcs run --fleet examples/fleet-px4-sitl.yaml
+# (x east, y north in metres from the world's origin, PX4's default home below: 5 m apart at the
+# USV's start.)
 #
 # Every instance sends its GCS link to UDP 14550 (one port for all: gcs tells them apart by
 # system id, instance i being i + 1); the API link of instance i goes to 14540 + i (MAVSDK's).
-# The origin is PX4's default home (Zurich). The `start` keys are for --mock only.
+# The origin is PX4's default home (Zurich). The `start` keys (the same spawn points) are for --mock.
 
 region:
   polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
@@ -61,8 +63,11 @@ mavlink:
 
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}   # PX4 SITL's default home
 
+sim:
+  vehicle: px4             # --mock: PX4's documented defaults (not measured; docs/sitl.md)
+
 uavs:
-  - {id: uav1, start: [60, 100], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 1}
-  - {id: uav2, start: [130, 70], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 2}
-  - {id: uav3, start: [200, 90], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 3}
-  - {id: uav4, start: [270, 120], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 4}
+  - {id: uav1, start: [100, 150], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 1}
+  - {id: uav2, start: [105, 150], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 2}
+  - {id: uav3, start: [110, 150], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 3}
+  - {id: uav4, start: [115, 150], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 4}

@@ -94,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
     mav.add_argument("--duration", type=_positive_float, default=20.0, help="seconds flown per size")
     mav.add_argument("--per-endpoint", type=int, default=25, help="vehicles sharing each UDP endpoint")
     mav.add_argument("--json", type=Path, help="write the results here as JSON")
+    fit = bench_sub.add_parser("profile", help="a vehicle profile against real ArduCopter SITL (response, loop)")
+    fit.add_argument("--vehicle", default="arducopter", help="the profile (ideal, arducopter, px4)")
+    fit.add_argument("--plot", type=Path, help="write the figures here (PNG; the loop's beside it, -loop.png)")
+    fit.add_argument("--json", type=Path, help="write the figures here as JSON")
     cov = bench_sub.add_parser("coverage", help="the coverage engine's speed and accuracy, n = 8 to 2048")
     cov.add_argument("--n", default="8,32,128,512,2048", help="fleet sizes (comma separated)")
     cov.add_argument("--polygon", help="'square', a file (GeoJSON or a list of [x, y], metres) or an inline list")
@@ -209,6 +213,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.bench == "run":
         return bench_run(args.fleet, args.repeat, args.overrides, args.json)
+    if args.bench == "profile":
+        from gcs.bench_profile import bench_profile
+        from sim_backend.profiles import PROFILE_NAMES
+
+        if args.vehicle not in PROFILE_NAMES:
+            raise ConfigError(
+                "--vehicle", None, f"unknown vehicle profile {args.vehicle!r}; known: {', '.join(PROFILE_NAMES)}"
+            )
+        return bench_profile(args.vehicle, args.plot, args.json)
     if args.bench == "coverage":
         from gcs.bench_coverage import bench_coverage
 

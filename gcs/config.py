@@ -174,6 +174,9 @@ class RunConfig(Strict):
     rate_hz: PositiveFloat = Field(default=50.0, description="control rate, Hz")
     seed: int = Field(default=0, description="seed of every random draw (region motion)")
     settle_s: NonNegativeFloat = Field(default=5.0, description="seconds left out of 'settled' after each change")
+    arrival_m: PositiveFloat = Field(
+        default=5.0, description="a UAV's errors count as settled once it has first come this close to its centroid"
+    )
 
 
 class MockConfig(Strict):

@@ -32,6 +32,7 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         arrays,
         float(info["settle_s"]),
         float(info["dt"]),
+        float(info.get("arrival_m", 5.0)),
         mode=info.get("mode"),
         controller=info.get("controller"),
         uavs=len(info["uavs"]),

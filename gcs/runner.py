@@ -157,6 +157,7 @@ def run_fleet(
         "uavs": ids,
         "dt": dt,
         "settle_s": config.run.settle_s,
+        "arrival_m": config.run.arrival_m,
         "rate_hz": config.run.rate_hz,
         "seed": config.run.seed,
         "gcs_version": __version__,
@@ -177,7 +178,7 @@ def run_fleet(
         sigma=config.density.sigma,
         viewer=viewer,
     )
-    metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt)
+    metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt, arrival_m=config.run.arrival_m)
     events: list[Event] = []
     stop = _Stop()
     interrupted = False
@@ -259,7 +260,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s wall"
         f" ({speedup:.0f}x real time), {summary['ticks']} ticks",
         f"  tracking error  settled rms {m(te['settled_rms'])}   settled max {m(te['settled_max'])}"
-        f"   final max {m(te['final_max'])}",
+        f"   final max {m(te['final_max'])}"
+        + (f"   first arrival {te['first_arrival_s']:.1f} s" if te.get("first_arrival_s") is not None else ""),
         f"  airborne        {air['min']}..{air['max']}"
         f"   covering {cover['min']}..{cover['max']} (mean {cover['mean']:.2f})",
         f"  coverage cost   mean {cost['mean']:.2f}   final {cost['final']:.2f} m^2",

@@ -111,15 +111,34 @@ def settled_mask(t: NDArray[np.float64], covering: NDArray[np.bool_], settle_s: 
     return t - last_change >= settle_s - 1e-9
 
 
-def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[str, Any]:
-    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time."""
+def first_arrivals(t: NDArray[np.float64], error: NDArray[np.float64], arrival_m: float) -> NDArray[np.float64]:
+    """When each UAV first came within ``arrival_m`` of its centroid (n,); NaN: it never did."""
+    close = np.nan_to_num(error, nan=np.inf) <= arrival_m
+    first = np.argmax(close, axis=0) if close.size else np.zeros(error.shape[1] if error.ndim == 2 else 0, int)
+    return np.where(close.any(axis=0), t[first] if t.size else np.nan, np.nan)
+
+
+def arrived_mask(t: NDArray[np.float64], error: NDArray[np.float64], arrival_m: float) -> NDArray[np.bool_]:
+    """(ticks, n): from each UAV's first arrival on. Before it, a UAV is on its way from wherever
+    it started (SITL: its home, maybe far away), which says nothing of how well it tracks; a UAV
+    that never arrives is never left out."""
+    arrived = first_arrivals(t, error, arrival_m)
+    return t[:, None] >= np.nan_to_num(arrived, nan=-np.inf)[None, :]
+
+
+def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, **meta: Any) -> dict[str, Any]:
+    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time.
+
+    Settled: every tick at least settle_s after the start and after every change of the covering
+    set, and for each UAV after its first arrival (within ``arrival_m`` of its centroid)."""
     ticks = run.t.size
     if ticks == 0:  # stopped before the mission began: every per-tick array is empty
         n = int(meta.get("uavs") or 0)
         empty_b, empty_f = np.zeros((0, n), dtype=bool), np.zeros((0, n))
         run = RunArrays(run.t, empty_b, empty_b, empty_f, np.zeros((0, n, 2)), empty_f, empty_b, np.zeros(0), empty_f)
     err = np.where(run.covering, run.error, np.nan)
-    settled = settled_mask(run.t, run.covering, settle_s)
+    settled = settled_mask(run.t, run.covering, settle_s)[:, None] & arrived_mask(run.t, err, arrival_m)
+    arrivals = first_arrivals(run.t, err, arrival_m)
     settled_err = err[settled]
     settled_err = settled_err[np.isfinite(settled_err)]
     final = err[-1][np.isfinite(err[-1])] if ticks else np.zeros(0)
@@ -143,6 +162,10 @@ def summarize(run: RunArrays, settle_s: float, dt: float, **meta: Any) -> dict[s
             "final_max": float(final.max()) if final.size else 0.0,
             "settled_max": float(settled_err.max()) if settled_err.size else None,
             "settled_rms": float(np.sqrt(np.mean(settled_err**2))) if settled_err.size else None,
+            # when the last UAV first arrived at its centroid (None: some never did)
+            "first_arrival_s": (
+                round(float(arrivals.max()), 6) if arrivals.size and np.isfinite(arrivals).all() else None
+            ),
         },
         "airborne": counts(run.airborne.sum(axis=1)),
         "covering": counts(run.covering.sum(axis=1)),
@@ -167,6 +190,7 @@ class RunMetrics:
 
     settle_s: float
     dt: float
+    arrival_m: float = 5.0
     _rows: dict[str, list[Any]] = field(default_factory=lambda: {name: [] for name in RunArrays.__dataclass_fields__})
 
     @property
@@ -200,4 +224,4 @@ class RunMetrics:
         return RunArrays(**{name: np.array(values) for name, values in self._rows.items()})
 
     def summary(self, **meta: Any) -> dict[str, Any]:
-        return summarize(self.arrays(), self.settle_s, self.dt, **meta)
+        return summarize(self.arrays(), self.settle_s, self.dt, self.arrival_m, **meta)

@@ -24,7 +24,7 @@ from sim_backend.plant import Law, VehiclePlant
 from sim_backend.profiles import VehicleProfile
 
 LANDED, TAKING_OFF, FLYING, LANDING = 0, 1, 2, 3
-_VELOCITY, _CLIMB, _DESCEND = int(Law.VELOCITY), int(Law.CLIMB), int(Law.DESCEND)
+_GROUND, _VELOCITY, _CLIMB, _DESCEND = int(Law.GROUND), int(Law.VELOCITY), int(Law.CLIMB), int(Law.DESCEND)
 _STOP = np.zeros(2)
 # The flight phase of each motion law (HOLD and CRUISE do not occur in this mock).
 _PHASE = np.array([LANDED, FLYING, FLYING, TAKING_OFF, LANDING, LANDED])
@@ -131,9 +131,10 @@ class KinematicFleet:
             plant.track(
                 rows, np.tile(self.usv.position(self.t), (rows.size, 1)), np.tile(self.usv.velocity, (rows.size, 1))
             )
+        plant.surface_velocity[:] = np.where(self.aboard[:, None], self.usv.velocity, 0.0)  # the deck
         plant.advance(self.t, dt, self.t, self.substeps)
-        # Aboard and down: it rides on the boat; the rest sit, or land, where they are.
-        riding = self.aboard & plant.on_ground
+        # Landed aboard: it rides on the boat; the rest sit, or land, where they are.
+        riding = self.aboard & plant.on_ground & (plant.law == _GROUND)
         if riding.any():
             rows = np.flatnonzero(riding)
             plant.carry(rows, np.tile(self.usv.position(t_end), (rows.size, 1)) - plant.position[rows, :2])

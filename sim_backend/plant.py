@@ -59,6 +59,8 @@ class _Loop:
     """One row's profile numbers, as plain floats, and its velocity loop's state (complex x + iy)."""
 
     __slots__ = (
+        "_numbers",
+        "_numbers_h",
         "accel",
         "accel_z",
         "ad",
@@ -107,7 +109,23 @@ class _Loop:
         self.land_lean, self.land_trigger = p.land_lean_accel, p.land_trigger_s
         self.land_brake_delay, self.land_spool = p.land_brake_delay_s, p.land_spool_s
         self.land_v0, self.land_elapsed = 0j, 0.0  # LAND: the velocity it came in with, time since
+        self._numbers_h, self._numbers = -1.0, ()
         self.reset(xy)
+
+    def numbers(self, h: float) -> tuple:
+        """The numbers the per-row loop reads, for steps of h (cached: h rarely changes)."""
+        if self._numbers_h != h:
+            linear = self.jerk / (self.gain * self.gain) if self.shaped else 0.0  # sqrt_controller's
+            pos_linear = self.accel / (self.pos_p * self.pos_p) if self.pos_p > 0 else 0.0
+            alpha = min(1.0, h / self.tau) if self.tau > 0 else 1.0
+            self._numbers = (
+                self.shaped, self.accel, self.jerk, self.gain, self.max_speed, linear, self.pos_p, pos_linear,
+                self.vel_p, self.vel_i * h, self.lean, self.drag, alpha, self.jerk * h, self.max_speed < math.inf,
+                self.climb, self.descent, self.land_speed, self.land_alt, self.land_lean, self.land_trigger - 1e-9,
+                self.land_spool, self.accel_z * h,
+            )  # fmt: skip
+            self._numbers_h = h
+        return self._numbers
 
     def reset(self, xy: complex) -> None:
         """At rest at xy: the shaper's velocity and acceleration (vd, ad), the position reference
@@ -157,6 +175,7 @@ class VehiclePlant:
         self._uncapped = bool(np.isinf(self._max_speed).all())
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
+        self.surface_velocity = np.zeros((n, 2))  # what a row standing on a moving deck moves with
         self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
         self._track_p = np.zeros(n, dtype=complex)
         self._track_v = np.zeros(n, dtype=complex)
@@ -208,7 +227,8 @@ class VehiclePlant:
         self._track_v[rows] = velocity[..., 0] + 1j * velocity[..., 1]
 
     def carry(self, rows: NDArray[np.intp], displacement: NDArray[np.float64]) -> None:
-        """Move rows standing on something that moves (the boat's deck); their autopilots see it."""
+        """Move rows standing on something that moves (the boat's deck); their autopilots see it.
+        (A row in LAND on the ground moves with its ``surface_velocity`` instead, step by step.)"""
         d = np.broadcast_to(np.asarray(displacement, dtype=float), (len(rows), 2))
         self.position[rows, :2] += d
         for i, (dx, dy) in zip(np.atleast_1d(rows).tolist(), d.tolist(), strict=True):
@@ -336,6 +356,8 @@ class VehiclePlant:
             tracking, track_p, track_v = [False] * len(idx), [0j] * len(idx), [0j] * len(idx)
         on_ground = self.on_ground[rows].tolist()
         vz_before = self.velocity[rows, 2].tolist()
+        setpoints = self.setpoint[rows].tolist()
+        surfaces = (self.surface_velocity[rows, 0] + 1j * self.surface_velocity[rows, 1]).tolist()
         velocity_law, climb_law, descend_law, hold_law = _VELOCITY, _CLIMB, _DESCEND, _HOLD
         out_v, out_ground, leans, landed_rows, touched_rows = [], [], [], [], []
         sqrt = math.sqrt
@@ -347,25 +369,17 @@ class VehiclePlant:
             x, y, z = positions[k]
             p = complex(x, y)
             queue = self._pending.get(i)
-            sp = self.setpoint[i]
-            v_in, vz_in = complex(sp[0], sp[1]), float(sp[2])
+            sx, sy, sz = setpoints[k]
+            v_in, vz_in, sp = complex(sx, sy), sz, None
             grounded_s, stuck, landed = r.ground_s, on_ground[k] and law == descend_law, False
             tp, tv, tracked = track_p[k], track_v[k], tracking[k]
-            # The profile's numbers as locals, and what the loop needs of them per step.
-            shaped, accel, jerk, gain, max_speed = r.shaped, r.accel, r.jerk, r.gain, r.max_speed
-            shaper_linear = jerk / (gain * gain) if shaped else 0.0  # sqrt_controller's linear range
-            pos_p, pos_linear = r.pos_p, (accel / (r.pos_p * r.pos_p) if r.pos_p > 0 else 0.0)
-            vel_p, i_step, lean, drag = r.vel_p, r.vel_i * h, r.lean, r.drag
-            alpha = min(1.0, h / r.tau) if r.tau > 0 else 1.0
-            jerk_step, capped = jerk * h, max_speed < math.inf
-            climb, descent, land_speed, land_alt = r.climb, r.descent, r.land_speed, r.land_alt
-            land_lean, land_trigger, spool, on_ground_s = (
-                r.land_lean,
-                r.land_trigger - 1e-9,
-                r.land_spool,
-                r.on_ground_s,
-            )
-            accel_z_step = r.accel_z * h
+            # The profile's numbers as locals, and what the loop needs of them per step of h.
+            (
+                shaped, accel, jerk, gain, max_speed, shaper_linear, pos_p, pos_linear, vel_p, i_step, lean,
+                drag, alpha, jerk_step, capped, climb, descent, land_speed, land_alt, land_lean, land_trigger,
+                spool, accel_z_step,
+            ) = r.numbers(h)  # fmt: skip
+            on_ground_s = r.on_ground_s
             land_elapsed, land_v0, brake_delay = r.land_elapsed, r.land_v0, r.land_brake_delay
             alt = target_alt[k]
             request = 0j
@@ -451,8 +465,8 @@ class VehiclePlant:
                 # The tilt follows with a lag; the airframe flies against drag.
                 thrust += (request - thrust) * alpha
                 v += (thrust - drag * abs(v) * v) * h
-                if stuck:  # on the surface: friction holds it, the controller keeps asking
-                    v = 0j
+                if stuck:  # on the surface: it moves with it, whatever its controller asks for
+                    v = surfaces[k]
                     p += v * h
                 else:
                     p += (v + wind[s]) * h
@@ -496,7 +510,8 @@ class VehiclePlant:
             leans.append(abs(request))
             if queue is not None and not queue:
                 del self._pending[i]
-            self.setpoint[i] = sp
+            if sp is not None:  # a delayed setpoint fell due: it is the one in effect now
+                self.setpoint[i] = sp
             if landed:
                 landed_rows.append(i)
         # Back into the arrays.

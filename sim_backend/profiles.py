@@ -116,7 +116,7 @@ ARDUCOPTER = VehicleProfile(
     # LAND brakes late, as ArduCopter's loiter controller does after LOIT_BRK_DELAY (1 s) and its
     # loop's lag: 1.25 s is what reproduces the landing in the data (a copter switched to LAND at
     # 1.5 m on its way down while moving at about 3 m/s touched down before its brake had ended
-    # and never landed; one that came in slower did): at 2 m/s it lands, from 2.5 m/s on not.
+    # and never landed; one that came in slower did): at 2.5 m/s it lands, at 3 m/s not.
     land_brake_delay_s=1.25,
     land_lean_accel=G * math.tan(math.radians(15.0)),  # land_detector.cpp: no "large angle request"
     land_spool_s=1.0,  # the throttle's fall from hover to the lower limit (PSC_ACCZ_P, _I): estimated

@@ -228,6 +228,7 @@ class SimFleet:
         steps = 0
         while self.t_sim + self.physics_dt <= now:
             before = self.plant.position.copy()
+            self._deck()
             self.plant.advance(self.t_sim, self.physics_dt, wind_t=self.t_sim - self._t0)
             self.t_sim += self.physics_dt
             self._aboard_step(before)
@@ -261,14 +262,24 @@ class SimFleet:
         else:
             boat = self.boat.row
             gap = np.hypot(*(plant.position[rows, :2] - before[boat, :2]).T)
-            down = grounded | plant.on_ground[rows]  # landed, or down but not yet declared landed
-            riding = down & (gap <= ABOARD_RADIUS_M)
-            if riding.any():  # the deck carries them (and their autopilots see it)
-                plant.carry(rows[riding], plant.position[boat, :2] - before[boat, :2])
-            aboard = grounded & riding
+            aboard = grounded & (gap <= ABOARD_RADIUS_M)
+            if aboard.any():  # the deck carries them
+                plant.carry(rows[aboard], plant.position[boat, :2] - before[boat, :2])
         on_pad = self.pads.allocate(aboard, np.array([v.battery.soc for v in uavs]), plant.landed[rows])
         for vehicle, charging in zip(uavs, on_pad.tolist(), strict=True):
             vehicle.on_pad = charging
+
+    def _deck(self) -> None:
+        """UAVs down on the boat's deck, not yet declared landed, move with it (sim_backend.plant)."""
+        plant = self.plant
+        plant.surface_velocity[:] = 0.0
+        if self.boat is None:
+            return
+        boat = self.boat.row
+        gap = np.hypot(*(plant.position[:, :2] - plant.position[boat, :2]).T)
+        on_deck = plant.on_ground & (gap <= ABOARD_RADIUS_M)
+        on_deck[boat] = False
+        plant.surface_velocity[on_deck] = plant.ground_velocity[boat, :2]
 
     @property
     def _t0(self) -> float:

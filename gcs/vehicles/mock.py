@@ -17,6 +17,8 @@ from sim_backend.disturbance import RotatingWind
 from sim_backend.kinematic import FLYING, LANDED, LANDING, TAKING_OFF, KinematicFleet, KinematicUsv
 from sim_backend.profiles import fleet_profiles
 
+HANDOVER_ALT_M = 1.5  # as MavlinkTimings.final_descent_m
+
 # The plant's phase codes are the interface's Flight codes, so arrays pass through unchanged.
 assert (LANDED, TAKING_OFF, FLYING, LANDING) == (Flight.LANDED, Flight.TAKING_OFF, Flight.FLYING, Flight.LANDING)
 
@@ -67,7 +69,9 @@ class MockBackend(Backend):
             altitude=np.array([config.uav_altitude(i) for i in range(len(config.uavs))]),
             usv=self._usv,
             wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
-            profiles=fleet_profiles(config),
+            # Down at the descent rate to the hand-over height, then slowly: the way gcs brings a
+            # MAVLink UAV down before its LAND mode takes the last metres (gcs/vehicles/mavlink).
+            profiles=[p.replace(land_alt_low=HANDOVER_ALT_M) for p in fleet_profiles(config)],
             substeps=config.mock.substeps,
             physics_hz=config.sim.physics_hz,
             power=PowerModel(config.battery.capacity_wh, config.battery.hover_w, config.battery.drag),

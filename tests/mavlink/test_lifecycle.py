@@ -234,3 +234,24 @@ def test_a_mavlink_boat_is_the_usv_and_a_tcp_endpoint_works(tmp_path):
         finally:
             backend.hold_all_and_wait()
             backend.close()
+
+
+def test_the_preflight_says_each_refusal_once_with_its_count(tmp_path):
+    """A fresh autopilot refuses to arm until it is ready, and says why each time it is asked:
+    gcs reports each text once per vehicle, with how often it came, and what each waits for."""
+    uavs = three_uavs()[:2]
+    sim = {"fast": False, "heartbeat_after_s": 0.1, "gps_after_s": 0.5, "arming_after_s": 7.0}
+    path = fleet_file(tmp_path, uavs, run={"duration": 2.0}, sim=sim)
+    with mock_vehicles(path):
+        proc = gcs("run", "--fleet", str(path), "--rrd", str(tmp_path / "r.rrd"), "--summary", str(tmp_path / "s.json"))
+        code, out, err = finish(proc)
+    assert code == 0, err
+    text = "PreArm: Waiting for sensors to settle"
+    for uav in ("ardu", "px4a"):
+        said = [line for line in out.splitlines() if text in line and f" {uav} " in f" {line.replace(':', ' ')} "]
+        assert 1 <= len(said) <= 4, said  # as a STATUSTEXT and as the refusal: once each, then counted
+        assert any("while getting ready)" in line for line in said), said
+        assert f"{uav}: takeoff, waiting for arming" in out
+    summary = json.loads((tmp_path / "s.json").read_text())
+    texts = [e for e in summary["events"] if e["kind"] == "statustext" and text in e.get("detail", "")]
+    assert len(texts) == 2 and all("while getting ready" in e["detail"] for e in texts)

@@ -2,7 +2,9 @@
 
 The MAVLink path must add no error of its own: FATII's settled rms over MAVLink is at most
 twice the in-process mock's on fleet.yaml, and at most half of proportional's on the same file.
-Both controllers fly at once (two pairs of processes), so the test takes one mission's time.
+The two controllers fly one after the other: each pair of processes wants about a core at the
+paper's 100 Hz, and two pairs at once on this machine's two cores miss their deadlines in a slow
+minute. 70 s of the mission: both reconfigurations (30 and 60 s) and the rejoins.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from gcs.runner import RunOptions, run_fleet
 
 from .env import ROOT, finish, free_port, gcs
 
-MISSION_S = 100.0
+MISSION_S = 70.0
 
 
 def endpoint_overrides() -> list[str]:
@@ -38,7 +40,6 @@ def endpoint_overrides() -> list[str]:
 
 def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     example = str(ROOT / "examples" / "fleet-mavlink.yaml")
-    pairs = {}
     for kind in ("fatii", "proportional"):
         moved = endpoint_overrides()
         sim = gcs("sim", "--fleet", example, *moved)
@@ -49,25 +50,26 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
             *moved,
             "--set",
             f"controller.kind={kind}",
+            "--duration",
+            str(MISSION_S),
             "--quiet",
             "--summary",
             str(tmp_path / f"{kind}.json"),
             "--rrd",
             str(tmp_path / f"{kind}.rrd"),
         )
-        pairs[kind] = (sim, run)
-    try:
-        for kind, (_, run) in pairs.items():
+        try:
             code, _, err = finish(run, timeout=MISSION_S + 120)
             assert code == 0, (kind, err[-3000:])
-    finally:
-        for sim, _ in pairs.values():
+        finally:
             sim.send_signal(signal.SIGINT)
             finish(sim, timeout=30)
 
-    over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in pairs}
+    over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in ("fatii", "proportional")}
     in_process, _ = run_fleet(
-        load_fleet(ROOT / "fleet.yaml"), RunOptions(mock=True, rrd=tmp_path / "mock.rrd", quiet=True), out=io.StringIO()
+        load_fleet(ROOT / "fleet.yaml"),
+        RunOptions(mock=True, duration=MISSION_S, rrd=tmp_path / "mock.rrd", quiet=True),
+        out=io.StringIO(),
     )
 
     fatii = over_mavlink["fatii"]

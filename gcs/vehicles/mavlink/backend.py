@@ -191,7 +191,8 @@ class MavlinkBackend(Backend):
 
         ``report`` gets a line per step of each vehicle and per distinct thing an autopilot says
         (refusals and STATUSTEXT repeat for as long as a fresh autopilot is not ready: each is
-        said once, and counted); ``show`` gets what each vehicle waits for, as it changes.
+        said once; the run's events get it once, with its count, at the mission's start);
+        ``show`` gets what each vehicle waits for.
         """
         start = self.clock()
         told: set[str] = set()
@@ -225,12 +226,10 @@ class MavlinkBackend(Backend):
                 time.sleep(0.02)
         finally:
             # What was said while waiting, once each, with its count, for the run's events.
-            collapsed = []
-            for (uav, kind, detail), n in said.items():
-                if n > 1:
-                    detail = f"{detail} (x{n} while getting ready)"
-                    report(f"{uav or 'link'}: {kind.replace('_', ' ')}: {detail}")
-                collapsed.append((uav, kind, detail))
+            collapsed = [
+                (uav, kind, f"{detail} (x{n} while getting ready)" if n > 1 else detail)
+                for (uav, kind, detail), n in said.items()
+            ]
             self._pending_events[:0] = collapsed
 
     def _not_ready(self) -> str:
