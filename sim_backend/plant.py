@@ -46,15 +46,6 @@ class Law(enum.IntEnum):
 _GROUND, _VELOCITY, _HOLD, _CLIMB, _DESCEND, _CRUISE = (int(law) for law in Law)
 
 
-def sqrt_controller(error: float, p: float, limit: float) -> float:
-    """ArduPilot's square-root controller on an error's length: linear (gain p) near zero, then
-    the rate from which a constant ``limit`` brings the error to zero, sqrt(2 limit (e - e0 / 2))."""
-    linear = limit / (p * p)
-    if error > linear:
-        return math.sqrt(2.0 * limit * (error - 0.5 * linear))
-    return p * error
-
-
 class _Loop:
     """One row's profile numbers, as plain floats, and its velocity loop's state (complex x + iy)."""
 
@@ -234,11 +225,6 @@ class VehiclePlant:
         for i, (dx, dy) in zip(np.atleast_1d(rows).tolist(), d.tolist(), strict=True):
             self._loops[i].p_own += complex(dx, dy)
 
-    def place(self, i: int, position: NDArray[np.float64]) -> None:
-        """Put row i somewhere (a start, a reset), at rest."""
-        self.position[i] = position
-        self._reset_loop(i)
-
     def _reset_loop(self, i: int) -> None:
         self._loops[i].reset(complex(self.position[i, 0], self.position[i, 1]))
         self.velocity[i] = 0.0
@@ -346,18 +332,20 @@ class VehiclePlant:
         h = dt / steps
         wind = self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)])
         idx = rows.tolist()
-        laws = self.law[rows].tolist()
-        positions = self.position[rows].tolist()
-        target_alt = self.target_altitude[rows].tolist()
-        if self._tracking[rows].any():
-            tracking = self._tracking[rows].tolist()
-            track_p, track_v = self._track_p[rows].tolist(), self._track_v[rows].tolist()
+        sel: slice | NDArray[np.intp] = slice(None) if len(idx) == self.n else rows  # all: no gathering
+        laws = self.law[sel].tolist()
+        positions = self.position[sel].tolist()
+        target_alt = self.target_altitude[sel].tolist()
+        if self._tracking[sel].any():
+            tracking = self._tracking[sel].tolist()
+            track_p, track_v = self._track_p[sel].tolist(), self._track_v[sel].tolist()
         else:
             tracking, track_p, track_v = [False] * len(idx), [0j] * len(idx), [0j] * len(idx)
-        on_ground = self.on_ground[rows].tolist()
-        vz_before = self.velocity[rows, 2].tolist()
-        setpoints = self.setpoint[rows].tolist()
-        surfaces = (self.surface_velocity[rows, 0] + 1j * self.surface_velocity[rows, 1]).tolist()
+        on_ground = self.on_ground[sel].tolist()
+        vz_before = self.velocity[sel, 2].tolist()
+        setpoints = self.setpoint[sel].tolist()
+        surface = self.surface_velocity[sel]
+        surfaces = (surface[:, 0] + 1j * surface[:, 1]).tolist() if surface.any() else [0j] * len(idx)
         velocity_law, climb_law, descend_law, hold_law = _VELOCITY, _CLIMB, _DESCEND, _HOLD
         out_v, out_ground, leans, landed_rows, touched_rows = [], [], [], [], []
         sqrt = math.sqrt
@@ -405,7 +393,10 @@ class VehiclePlant:
                 elif shaped:
                     err = target - vd
                     err_n = abs(err)
-                    if err_n > 1e-12:  # sqrt_controller(err_n, gain, jerk), capped
+                    # ArduPilot's square-root controller on the error's length: linear (gain p)
+                    # near zero, then the rate from which a constant limit L brings the error to
+                    # zero, sqrt(2 L (e - e0 / 2)), e0 = L / p^2; here p = jerk / accel, L = jerk.
+                    if err_n > 1e-12:
                         if err_n > shaper_linear:
                             want = sqrt(2.0 * jerk * (err_n - 0.5 * shaper_linear))
                         else:
@@ -435,7 +426,8 @@ class VehiclePlant:
                         if along > 0 and (last_pos_err * limit.conjugate()).real > 0:
                             dp -= along * limit
                     p_ref += dp
-                # The position loop back onto the reference (sqrt_controller), the PI velocity loop.
+                # The position loop back onto the reference (the same square-root controller, p =
+                # pos_p, L = accel), then the PI velocity loop.
                 v_target = vd
                 if pos_p > 0:
                     pos_err = last_pos_err = p_ref - p_own
@@ -515,17 +507,17 @@ class VehiclePlant:
             if landed:
                 landed_rows.append(i)
         # Back into the arrays.
-        self.position[rows] = positions
-        self.velocity[rows] = out_v
-        self.ground_velocity[rows] = out_ground
-        self.on_ground[rows] = on_ground
+        self.position[sel] = positions
+        self.velocity[sel] = out_v
+        self.ground_velocity[sel] = out_ground
+        self.on_ground[sel] = on_ground
         if any(tracking):
-            self._track_p[rows] = track_p
-        self.lean_request[rows] = leans
+            self._track_p[sel] = track_p
+        self.lean_request[sel] = leans
         self.touched_down[touched_rows] = True
         for i in landed_rows:
             self.landed[i] = True
             self.set_law(i, Law.GROUND)
 
 
-__all__ = ["Law", "VehiclePlant", "sqrt_controller"]
+__all__ = ["Law", "VehiclePlant"]

@@ -506,15 +506,18 @@ class MavlinkVehicle(Vehicle):
             still = self.rel_alt < GROUND_ALT_M and speed <= HANDOVER_SPEED_MPS and abs(self.velocity_ned[2]) < 0.3
             still_since = (still_since if still_since is not None else now) if still else None
             if still_since is not None and now - still_since >= STILL_ON_GROUND_S:
-                why = f"on the ground for {STILL_ON_GROUND_S:.0f} s in {self.mode} without the autopilot declaring it"
-                self._events(self.id, "disarmed", f"disarmed by gcs: {why}")
+                mode = self.mode
                 try:
                     yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM)
-                    yield from self._wait_until(lambda: not self.armed, timeout=3.0)
+                    disarmed = yield from self._wait_until(lambda: not self.armed, timeout=3.0)
                 except CommandFailed:
-                    still_since = None  # refused: keep watching, try again later
-                    continue
-                break
+                    disarmed = False
+                if disarmed:
+                    why = f"on the ground for {STILL_ON_GROUND_S:.0f} s in {mode} without the autopilot declaring it"
+                    self._events(self.id, "disarmed", f"disarmed by gcs: {why}")
+                    break
+                still_since = None  # refused, or still armed: keep watching, try again later
+                continue
             yield
         self.doing = ""
         self.stage = Stage.GROUND
