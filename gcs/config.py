@@ -216,6 +216,18 @@ class MavlinkConfig(Strict):
 class SimConfig(Strict):
     """How the simulated vehicles behave, in ``gcs run --mock`` and in ``gcs sim`` alike."""
 
+    @model_validator(mode="before")
+    @classmethod
+    def _replaced(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for key in ("velocity_tau_s", "dead_time_s", "brake_s"):
+                if key in data:
+                    raise ValueError(
+                        f"sim.{key}: replaced by sim.vehicle (ideal, arducopter or px4), a response fitted to"
+                        " measurements (docs/sitl.md)"
+                    )
+        return data
+
     vehicle: VehicleKind = Field(
         default="ideal",
         description="vehicle profile: ideal (p' = u), arducopter (fitted to SITL), px4 (PX4 defaults, not measured)",
@@ -403,8 +415,9 @@ def _explain(error: dict[str, Any]) -> tuple[str, str]:
     given = error.get("input")
     msg = str(error.get("msg", "invalid value"))
     msg = msg.removeprefix("Value error, ")
-    if not key and ": " in msg and " " not in msg.split(": ", 1)[0]:
-        key, msg = msg.split(": ", 1)  # a whole-file check names its own key first
+    head = msg.split(": ", 1)[0] if ": " in msg else ""
+    if head and " " not in head and (not key or head.startswith(key + ".")):
+        key, msg = msg.split(": ", 1)  # a check over a section names its own key first
     if kind == "extra_forbidden":
         return key, f"unknown key {str(loc[-1])!r}"
     if kind == "missing":

@@ -143,3 +143,28 @@ def test_every_example_fleet_file_is_valid(example):
     assert all(endpoints) or not any(endpoints)  # a MAVLink fleet, or a mock-only one
     sysids = [(u.endpoint, config.uav_sysid(i)) for i, u in enumerate(config.uavs)]
     assert len(set(sysids)) == len(sysids)
+
+
+def test_each_uav_takes_its_own_vehicle_profile_or_the_fleet_s(fleet_file):
+    from sim_backend.profiles import fleet_profiles
+
+    config = load_fleet(fleet_file, ["sim.vehicle=arducopter", "uavs.2.vehicle=px4", "sim.climb_rate=3"])
+    profiles = fleet_profiles(config)
+    assert [p.name for p in profiles[:4]] == ["arducopter", "arducopter", "px4", "arducopter"]
+    assert all(p.climb_rate == 3.0 for p in profiles)  # sim's overrides apply to every profile
+    assert [p.name for p in fleet_profiles(load_fleet(fleet_file))] == ["ideal"] * 8  # fleet.yaml's
+
+
+@pytest.mark.parametrize(
+    ("override", "key", "words"),
+    [
+        ("sim.velocity_tau_s=0.6", "sim.velocity_tau_s", "sim.vehicle"),
+        ("sim.brake_s=1.5", "sim.brake_s", "sim.vehicle"),
+        ("mock.climb_rate=3", "mock.climb_rate", "sim.climb_rate"),
+        ("sim.vehicle=arducoptr", "sim.vehicle", "'arducopter'"),
+    ],
+)
+def test_keys_that_moved_to_the_vehicle_profiles_say_where(tmp_path, capsys, override, key, words):
+    code, err = run_cli(["run", "--fleet", str(write(tmp_path, MINIMAL)), "--mock", "--set", override], capsys)
+    assert code == 2
+    assert f"{key}:" in err and words in err

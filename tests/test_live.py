@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from gcs.config import load_fleet
+from gcs.live import RunView
 from gcs.runner import RunOptions, run_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,6 +36,16 @@ def test_a_forced_live_view_renders_the_table(tmp_path):
     run_fleet(config, RunOptions(mock=True, duration=2.0, rrd=tmp_path / "r.rrd", live=True), out=out)
     text = out.getvalue()
     assert "UAV" in text and "battery" in text and "uav8" in text and "100.0%" in text
+
+
+def test_the_live_view_says_what_each_vehicle_waits_for_before_the_mission():
+    out = io.StringIO()
+    view = RunView(out, total_ticks=10, duration_s=1.0, mode="mavlink", enabled=True, live=True)
+    view.waiting({"uav1": "a position fix (GPS and EKF)", "uav2": "arming (PreArm: Waiting for sensors to settle)"})
+    view.done()
+    text = out.getvalue()
+    assert "getting ready" in text and "waiting for" in text
+    assert "uav1" in text and "a position fix" in text and "uav2" in text and "arming" in text
 
 
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux")
