@@ -215,12 +215,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return bench_run(args.fleet, args.repeat, args.overrides, args.json)
     if args.bench == "profile":
         from gcs.bench_profile import bench_profile
-        from sim_backend.profiles import PROFILE_NAMES
+        from sim_backend.profiles import profile
 
-        if args.vehicle not in PROFILE_NAMES:
-            raise ConfigError(
-                "--vehicle", None, f"unknown vehicle profile {args.vehicle!r}; known: {', '.join(PROFILE_NAMES)}"
-            )
+        try:
+            profile(args.vehicle)
+        except KeyError as exc:
+            raise ConfigError("--vehicle", None, str(exc.args[0])) from None
         return bench_profile(args.vehicle, args.plot, args.json)
     if args.bench == "coverage":
         from gcs.bench_coverage import bench_coverage

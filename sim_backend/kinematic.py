@@ -84,10 +84,6 @@ class KinematicFleet:
         self.position = self.plant.position[:, :2]  # a view: the plant's positions are the mock's
         self.phase = _PHASE[self.plant.law]
 
-    @property
-    def command(self) -> NDArray[np.float64]:
-        return self.plant.setpoint[:, :2]
-
     def send(self, i: int, velocity: NDArray[np.float64]) -> None:
         """A velocity command for a flying UAV (taken at the current time; profiles delay it)."""
         if self.plant.law[i] == _VELOCITY:
