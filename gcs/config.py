@@ -24,7 +24,7 @@ from pydantic import (
     model_validator,
 )
 
-from gcs.control import CONTROLLER_KINDS
+from gcs.control import CONTROLLER_KINDS, PAPER_GAIN
 from sim_backend.profiles import PROFILE_NAMES
 
 
@@ -39,6 +39,8 @@ class ConfigError(Exception):
 
 Point = Annotated[list[float], Field(min_length=2, max_length=2)]
 VehicleKind = Literal[PROFILE_NAMES]  # type: ignore[valid-type]
+ModelKind = Literal[("auto", *PROFILE_NAMES)]  # type: ignore[valid-type]
+AUTOPILOT_PROFILE = {"ardupilot": "arducopter", "px4": "px4"}  # what model_based assumes of a real one
 
 
 class Strict(BaseModel):
@@ -111,10 +113,25 @@ class BasisConfig(Strict):
 
 
 class ControllerConfig(Strict):
-    kind: str = Field(default="fatii", description="fatii (eq. 11), proportional (u = -k e), tvd (TVD-C) or fatii_ff")
-    k: PositiveFloat = Field(default=40.0, description="the gain k, 1/s")
+    kind: str = Field(
+        default="fatii",
+        description="fatii (eq. 11), proportional (u = -k e), tvd (TVD-C), fatii_ff, model_based (real autopilots)",
+    )
+    k: PositiveFloat | None = Field(
+        default=None, description="the gain k, 1/s; default 40 (the paper's), for model_based each vehicle model's"
+    )
     mass_gain: bool = Field(default=True, description="use k_i = k + m_i / 4 (Theorem 1) rather than k")
     basis: BasisConfig = BasisConfig()
+    model: ModelKind = Field(
+        default="auto",
+        description="model_based: the vehicle model; auto: the UAV's profile, or over MAVLink if none its autopilot's",
+    )
+    accel: PositiveFloat | None = Field(
+        default=None, description="model_based: the command's acceleration limit, m/s^2; default 0.7 x the vehicle's"
+    )
+    memory_s: PositiveFloat | None = Field(
+        default=None, description="model_based: the disturbance estimate's memory, s; default two basis periods"
+    )
 
     @field_validator("kind")
     @classmethod
@@ -122,6 +139,12 @@ class ControllerConfig(Strict):
         if v not in CONTROLLER_KINDS:
             raise ValueError(f"unknown controller kind {v!r}; known: {', '.join(CONTROLLER_KINDS)}")
         return v
+
+    @model_validator(mode="after")
+    def _paper_gain(self) -> ControllerConfig:
+        if self.k is None and self.kind != "model_based":  # model_based's k comes from its models
+            object.__setattr__(self, "k", PAPER_GAIN)
+        return self
 
 
 class DisturbanceConfig(Strict):
@@ -334,6 +357,18 @@ class FleetConfig(Strict):
     def uav_vehicle(self, index: int) -> str:
         """The vehicle profile's name of UAV ``index`` (its own, or the fleet's ``sim.vehicle``)."""
         return self.uavs[index].vehicle or self.sim.vehicle
+
+    def uav_model(self, index: int, mavlink: bool) -> str:
+        """The profile model_based plans UAV ``index`` with: ``controller.model``, or for auto the
+        UAV's vehicle profile where the fleet file names one (its own ``vehicle`` or
+        ``sim.vehicle``), else over MAVLink its autopilot's (ardupilot: arducopter, px4: px4) and
+        on the mock the ideal vehicle it flies."""
+        if self.controller.model != "auto":
+            return self.controller.model
+        named = self.uavs[index].vehicle is not None or "vehicle" in self.sim.model_fields_set
+        if named or not mavlink:
+            return self.uav_vehicle(index)
+        return AUTOPILOT_PROFILE[self.uav_autopilot(index)]
 
     def uav_max_speed(self, index: int) -> float:
         uav = self.uavs[index]

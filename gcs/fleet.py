@@ -246,6 +246,8 @@ class FleetManager:
                 self.max_speed[controlled],
                 feedforward=feedforward[controlled],
                 centroid_motion=motion,
+                position=positions[controlled],
+                covering=covering[controlled],
             )
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])

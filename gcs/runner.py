@@ -29,7 +29,7 @@ from gcs.battery import (
     SocScheduler,
 )
 from gcs.config import FleetConfig, dump_fleet
-from gcs.control import make_controller
+from gcs.control import Controller, make_controller
 from gcs.fleet import Event, FleetManager, TickRecord
 from gcs.live import RunView
 from gcs.recording import Recorder
@@ -97,6 +97,29 @@ def make_scheduler(config: FleetConfig) -> Scheduler:
     return ScheduleScheduler(b.schedule, plan)
 
 
+def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controller:
+    """The fleet file's controller; model_based's vehicle models measured on the profiles' plant."""
+    c = config.controller
+    models = None
+    if c.kind == "model_based":
+        from sim_backend.response import fleet_models
+
+        models = fleet_models(config, dt, mavlink)
+    return make_controller(
+        c.kind,
+        c.k,
+        c.basis.n,
+        c.basis.period,
+        mass_gain=c.mass_gain,
+        basis_amplitude=c.basis.amplitude,
+        dt=dt,
+        models=models,
+        accel=c.accel,
+        memory_s=c.memory_s,
+        coupling_m=min(config.density.sigma),
+    )
+
+
 def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
     if options.mock:
         from gcs.vehicles.mock import MockBackend
@@ -142,9 +165,7 @@ def run_fleet(
     backend = make_backend(config, options)
     region = build_region(config, duration)
     c = config.controller
-    controller = make_controller(
-        c.kind, c.k, c.basis.n, c.basis.period, mass_gain=c.mass_gain, basis_amplitude=c.basis.amplitude
-    )
+    controller = build_controller(config, dt, mavlink=not options.mock)
     scheduler = make_scheduler(config)
     for warning in scheduler.warnings:
         print(f"gcs: warning: {warning}", file=sys.stderr)

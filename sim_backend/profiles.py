@@ -162,8 +162,9 @@ def profile(name: str) -> VehicleProfile:
         raise KeyError(f"unknown vehicle profile {name!r}; known: {', '.join(PROFILE_NAMES)}") from None
 
 
-def fleet_profiles(config: FleetConfig) -> list[VehicleProfile]:
-    """Each UAV's profile (its own ``vehicle`` or ``sim.vehicle``), with the ``sim`` overrides."""
+def fleet_profiles(config: FleetConfig, names: list[str] | None = None) -> list[VehicleProfile]:
+    """Each UAV's profile (its own ``vehicle`` or ``sim.vehicle``, or ``names``), with the ``sim``
+    overrides."""
     sim = config.sim
     changes: dict[str, float] = {}
     if sim.climb_rate is not None:
@@ -172,5 +173,7 @@ def fleet_profiles(config: FleetConfig) -> list[VehicleProfile]:
         changes["descent_rate"] = changes["land_speed"] = sim.descent_rate
     if sim.max_speed is not None:
         changes["max_speed"] = sim.max_speed
-    chosen = [profile(config.uav_vehicle(i)) for i in range(len(config.uavs))]
+    if names is None:
+        names = [config.uav_vehicle(i) for i in range(len(config.uavs))]
+    chosen = [profile(name) for name in names]
     return [p.replace(**changes) if changes else p for p in chosen]

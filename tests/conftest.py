@@ -33,7 +33,7 @@ def paper_runs(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("paper")
     runs = {}
-    for kind in ("fatii", "proportional"):
+    for kind in ("fatii", "proportional", "model_based"):
         config = load_fleet(ROOT / "fleet.yaml", [f"controller.kind={kind}"])
         rrd, summary_path = out / f"{kind}.rrd", out / f"{kind}.json"
         summary, status = run_fleet(

@@ -168,3 +168,26 @@ def test_keys_that_moved_to_the_vehicle_profiles_say_where(tmp_path, capsys, ove
     code, err = run_cli(["run", "--fleet", str(write(tmp_path, MINIMAL)), "--mock", "--set", override], capsys)
     assert code == 2
     assert f"{key}:" in err and words in err
+
+
+def test_model_based_takes_its_gain_from_its_models_and_the_others_the_papers(tmp_path):
+    path = write(tmp_path, MINIMAL)
+    assert load_fleet(path).controller.k == 40
+    assert load_fleet(path, ["controller.kind=model_based"]).controller.k is None
+    assert load_fleet(path, ["controller.kind=model_based", "controller.k=2"]).controller.k == 2.0
+    assert load_fleet(path, ["controller.k=null"]).controller.k == 40  # fatii: the paper's
+
+
+def test_model_based_plans_with_the_profile_named_or_else_the_autopilots(tmp_path):
+    path = write(tmp_path, MINIMAL + "  - {id: c, start: [50, 50], autopilot: px4}\n")
+    plain = load_fleet(path)
+    # Nothing named: the mock flies the ideal vehicle, a real fleet is modelled by its autopilot.
+    assert [plain.uav_model(i, mavlink=False) for i in range(3)] == ["ideal"] * 3
+    assert [plain.uav_model(i, mavlink=True) for i in range(3)] == ["arducopter", "arducopter", "px4"]
+    named = load_fleet(path, ["sim.vehicle=arducopter", "uavs.1.vehicle=px4"])
+    assert [named.uav_model(i, mavlink=True) for i in range(3)] == ["arducopter", "px4", "arducopter"]
+    assert [named.uav_model(i, mavlink=False) for i in range(3)] == ["arducopter", "px4", "arducopter"]
+    forced = load_fleet(path, ["controller.model=ideal"])
+    assert [forced.uav_model(i, mavlink=True) for i in range(3)] == ["ideal"] * 3
+    with pytest.raises(ConfigError, match=r"controller\.model"):
+        load_fleet(path, ["controller.model=boat"])

@@ -25,6 +25,14 @@ def test_proportional_keeps_an_error_of_about_xi_over_k(paper_runs):
     assert error["settled_rms"] < 0.6
 
 
+def test_model_based_on_the_ideal_vehicle_does_no_worse_than_one_and_a_half_fatii(paper_runs):
+    """model_based is for lagging vehicles; on the paper's own p' = u it must not cost accuracy."""
+    fatii = paper_runs["fatii"][0]["tracking_error_m"]["settled_rms"]
+    model_based = paper_runs["model_based"][0]["tracking_error_m"]
+    assert model_based["settled_rms"] <= 1.5 * fatii
+    assert model_based["settled_max"] < 0.25
+
+
 def test_two_leave_at_30_s_and_rejoin_near_60_s(paper_runs):
     summary = paper_runs["fatii"][0]
     assert summary["airborne"]["min"] >= 6 and summary["airborne"]["max"] == 8

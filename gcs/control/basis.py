@@ -43,6 +43,28 @@ class FourierBasis:
         phase = self._w * t
         return self.amplitude * np.where(self._is_cos, np.cos(phase), np.sin(phase))
 
+    @property
+    def harmonics(self) -> NDArray[np.float64]:
+        """w_j of each function (0 for the constant), rad/s, as an (n,) array."""
+        return self._w
+
+    def psi_mean(self, t0: float, t1: float) -> NDArray[np.float64]:
+        """The mean of psi_j over [t0, t1] (exact), as an (n,) array; psi(t0) if t1 <= t0."""
+        if t1 <= t0:
+            return self.psi(t0)
+        w = np.where(self._w > 0, self._w, 1.0)
+        span = t1 - t0
+        cos_mean = (np.sin(w * t1) - np.sin(w * t0)) / (w * span)
+        sin_mean = (np.cos(w * t0) - np.cos(w * t1)) / (w * span)
+        mean = np.where(self._is_cos, cos_mean, sin_mean)
+        return self.amplitude * np.where(self._w > 0, mean, 1.0)
+
+    def psi_through(self, t: float, factor: NDArray[np.complex128]) -> NDArray[np.float64]:
+        """psi_j passed through a linear filter whose answer at w_j is ``factor`` (..., n): the
+        cos and sin of harmonic w scaled by |F| and advanced by arg F; the constant times Re F."""
+        phase = self._w * t + np.angle(factor)
+        return self.amplitude * np.abs(factor) * np.where(self._is_cos, np.cos(phase), np.sin(phase))
+
     def psi_dot(self, t: float) -> NDArray[np.float64]:
         """d psi_j / dt at t, as an (n,) array."""
         phase = self._w * t

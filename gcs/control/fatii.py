@@ -104,6 +104,8 @@ class FatiiController:
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
         centroid_motion: object = None,
+        position: object = None,
+        covering: object = None,
     ) -> NDArray[np.float64]:
         """Commands (m, 2) for UAVs ``ids`` at time t, capped at ``max_speed`` (inf: no cap).
 

@@ -34,6 +34,8 @@ class ProportionalController:
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
         centroid_motion: object = None,
+        position: object = None,
+        covering: object = None,
     ) -> NDArray[np.float64]:
         u = proportional_command(e, self.k)
         return saturate(u if feedforward is None else u + feedforward, max_speed)

@@ -39,8 +39,15 @@ class CentroidMotion:
     jacobian: sp.spmatrix
 
 
-def centroid_feedforward(motion: CentroidMotion, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(I - dc/dp)^-1 rhs, rhs (m, 2). Falls back to rhs itself if the system is singular."""
+def centroid_feedforward(motion: CentroidMotion, rhs: NDArray[np.float64], floor: float = 0.0) -> NDArray[np.float64]:
+    """(I - dc/dp)^-1 rhs, rhs (m, 2). Falls back to rhs itself if the system is singular.
+
+    ``floor`` > 0 regularises it toward rhs itself (Tikhonov): x minimises |A x - rhs|^2 +
+    floor^2 |x - rhs|^2 with A = I - dc/dp, x = (A^T A + floor^2 I)^-1 (A^T + floor^2 I) rhs, so that
+    a direction in which A nearly vanishes keeps rhs rather than being amplified, and a large floor
+    gives rhs. One always nearly vanishes: a fleet turning about an isotropic density takes every
+    centroid with it (dc/dp = I along that turn).
+    """
     m = rhs.shape[0]
     if m == 0:
         return rhs.copy()
@@ -48,9 +55,19 @@ def centroid_feedforward(motion: CentroidMotion, rhs: NDArray[np.float64]) -> ND
     with np.errstate(all="ignore"):
         try:
             if m <= DENSE_MAX:
-                x = np.linalg.solve(np.eye(2 * m) - motion.jacobian.toarray(), b)
+                a = np.eye(2 * m) - motion.jacobian.toarray()
+                if floor > 0:
+                    x = np.linalg.solve(a.T @ a + floor * floor * np.eye(2 * m), a.T @ b + floor * floor * b)
+                else:
+                    x = np.linalg.solve(a, b)
             else:
-                x = spla.spsolve((sp.identity(2 * m, format="csc") - motion.jacobian).tocsc(), b)
+                a = (sp.identity(2 * m, format="csc") - motion.jacobian).tocsc()
+                if floor > 0:
+                    x = spla.spsolve(
+                        (a.T @ a + floor * floor * sp.identity(2 * m)).tocsc(), a.T @ b + floor * floor * b
+                    )
+                else:
+                    x = spla.spsolve(a, b)
         except (np.linalg.LinAlgError, RuntimeError):
             return rhs.copy()
     return x.reshape(m, 2) if np.all(np.isfinite(x)) else rhs.copy()
@@ -81,6 +98,8 @@ class TvdController:
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
         centroid_motion: CentroidMotion | None = None,
+        position: object = None,
+        covering: object = None,
     ) -> NDArray[np.float64]:
         if centroid_motion is None:  # nothing known of the centroids' motion: plain u = -k e
             return saturate(-self.k * e if feedforward is None else feedforward - self.k * e, max_speed)
@@ -108,6 +127,8 @@ class FatiiFeedforwardController(FatiiController):
         max_speed: NDArray[np.float64],
         feedforward: NDArray[np.float64] | None = None,
         centroid_motion: CentroidMotion | None = None,
+        position: object = None,
+        covering: object = None,
     ) -> NDArray[np.float64]:
         if centroid_motion is not None:
             ahead = centroid_feedforward(centroid_motion, centroid_motion.partial)
