@@ -8,8 +8,8 @@
 # Instance N listens on TCP 5760 + 10 N and has system id N + 1 (--auto-sysid); gcs connects to
 # each directly. The homes are (100, 150), (105, 150), (110, 150) and (115, 150) m from the origin
 # below (CMAC): in the flood, 5 m apart, on the USV's start; the `start` keys say the same for the
-# in-process mock (--mock, where sim.vehicle gives them ArduCopter's measured response). Gains:
-# see docs/sitl.md for what they do on a real velocity loop.
+# in-process mock (--mock, where sim.vehicle gives them ArduCopter's measured response). The
+# controller, model_based, plans with that response and chooses its gains from it (docs/sitl.md).
 
 region:
   polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
@@ -27,13 +27,10 @@ usv:
   # sysid: 250
 
 controller:
-  kind: fatii
-  k: 4.0                   # 1/s: what a velocity loop with a 0.6 s lag still follows (docs/sitl.md)
-  mass_gain: true
+  kind: model_based        # plans with each UAV's vehicle model; its gains from the model (docs/sitl.md)
   basis:
     n: 5
-    period: 10.0           # the gusts' period
-    amplitude: 0.3         # keeps beta's extra gain (3 a^2 = 0.27) from overdriving the lag
+    period: 10.0           # the gusts' period: the estimate's functions are 1, cos, sin of it and its double
 
 disturbance:              # what a real velocity loop leaves of wind: slow gusts, 2 m/s
   amplitude: 2.0
@@ -53,7 +50,7 @@ run:
   duration: 100.0
   rate_hz: 20.0            # as fast as a real autopilot's velocity loop can use
   seed: 7
-  settle_s: 20.0           # at 10 m/s and with the lag, a reconfiguration takes 10-15 s to settle
+  settle_s: 20.0           # acceleration-limited vehicles take 10-15 s to reconfigure
 
 uav_defaults:
   max_speed: 10.0          # ArduCopter's default WPNAV_SPEED, PX4's MPC_XY_VEL_MAX is 12

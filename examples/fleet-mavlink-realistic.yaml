@@ -1,13 +1,15 @@
-# The paper's case on MAVLink mock vehicles that lag as real ones do:
+# The paper's flood on MAVLink mock vehicles that answer as real ones do, in 2 m/s gusts:
 #   gcs sim --fleet examples/fleet-mavlink-realistic.yaml          # the vehicles (add --fast to skip the EKF wait)
 #   gcs run --fleet examples/fleet-mavlink-realistic.yaml          # the fleet
 #
-# The mock vehicles answer a velocity setpoint as the autopilots do: the ArduCopters with the
-# response fitted to real ArduCopter SITL (sim.vehicle: arducopter), the PX4s with PX4's
-# documented defaults (vehicle: px4); a 40 s wait for the EKF, 10 m climbed in about 9 s.
-# Against that the paper's k = 40 would limit-cycle, and so does k = 4 (docs/sitl.md has the
-# measurements). The region, density, USV and schedule are fleet.yaml's; the
-# disturbance is what a real velocity loop leaves of wind (it rejects the steady part): gusts.
+# The ArduCopters answer a velocity setpoint with the response fitted to real ArduCopter SITL
+# (sim.vehicle: arducopter), the PX4s with PX4's documented defaults (vehicle: px4); a 40 s wait
+# for the EKF, 10 m climbed in about 9 s. The region, density, USV and schedule are fleet.yaml's;
+# the UAVs start where a boat-launched fleet does, at their homes 5 m apart at the USV's start
+# (as the SITL examples' homes). The disturbance is what a real velocity loop leaves of wind (it
+# rejects the steady part): gusts. On these vehicles the paper's FATII limit-cycles (k = 40, and
+# k = 4 too); model_based plans with each vehicle's model and chooses its gains from it
+# (docs/sitl.md has the design and the measurements, `gcs bench controller` the figures).
 #
 region:
   polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
@@ -23,13 +25,10 @@ usv:
   velocity: [2.0, 2.0]
 
 controller:
-  kind: fatii
-  k: 4.0                   # 1/s: what a velocity loop with a 0.6 s lag still follows (docs/sitl.md)
-  mass_gain: true
+  kind: model_based        # plans with each UAV's vehicle model; its gains from the model (docs/sitl.md)
   basis:
     n: 5
-    period: 10.0           # the gusts' period
-    amplitude: 0.3         # keeps beta's extra gain (3 a^2 = 0.27) from overdriving the lag
+    period: 10.0           # the gusts' period: the estimate's functions are 1, cos, sin of it and its double
 
 disturbance:              # what a real velocity loop leaves of wind: slow gusts, 2 m/s
   amplitude: 2.0
@@ -49,7 +48,7 @@ run:
   duration: 100.0
   rate_hz: 20.0            # as fast as a real autopilot's velocity loop can use
   seed: 7
-  settle_s: 20.0           # at 10 m/s and with the lag, a reconfiguration takes 10-15 s to settle
+  settle_s: 20.0           # acceleration-limited vehicles take 10-15 s to reconfigure
 
 uav_defaults:
   max_speed: 10.0          # ArduCopter's default WPNAV_SPEED, PX4's MPC_XY_VEL_MAX is 12
@@ -65,11 +64,11 @@ sim:                       # vehicles that answer setpoints as the autopilots do
   fast: false
 
 uavs:
-  - {id: uav1, start: [60, 100], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14661", sysid: 1}
-  - {id: uav2, start: [130, 70], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14662", sysid: 2}
-  - {id: uav3, start: [200, 90], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14663", sysid: 3}
-  - {id: uav4, start: [270, 120], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14664", sysid: 4}
-  - {id: uav5, start: [90, 190], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 5, vehicle: px4}
-  - {id: uav6, start: [160, 230], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 6, vehicle: px4}
-  - {id: uav7, start: [230, 200], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 7, vehicle: px4}
-  - {id: uav8, start: [300, 180], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 8, vehicle: px4}
+  - {id: uav1, start: [100, 150], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14661", sysid: 1}
+  - {id: uav2, start: [105, 150], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14662", sysid: 2}
+  - {id: uav3, start: [110, 150], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14663", sysid: 3}
+  - {id: uav4, start: [115, 150], autopilot: ardupilot, endpoint: "udpout:127.0.0.1:14664", sysid: 4}
+  - {id: uav5, start: [120, 150], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 5, vehicle: px4}
+  - {id: uav6, start: [125, 150], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 6, vehicle: px4}
+  - {id: uav7, start: [130, 150], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 7, vehicle: px4}
+  - {id: uav8, start: [135, 150], autopilot: px4, endpoint: "udpin:127.0.0.1:14650", sysid: 8, vehicle: px4}

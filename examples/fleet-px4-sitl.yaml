@@ -25,13 +25,10 @@ usv:
   # sysid: 250
 
 controller:
-  kind: fatii
-  k: 4.0                   # 1/s: what a velocity loop with a 0.6 s lag still follows (docs/sitl.md)
-  mass_gain: true
+  kind: model_based        # plans with each UAV's vehicle model; its gains from the model (docs/sitl.md)
   basis:
     n: 5
-    period: 10.0           # the gusts' period
-    amplitude: 0.3         # keeps beta's extra gain (3 a^2 = 0.27) from overdriving the lag
+    period: 10.0           # the gusts' period: the estimate's functions are 1, cos, sin of it and its double
 
 disturbance:              # what a real velocity loop leaves of wind: slow gusts, 2 m/s
   amplitude: 2.0
@@ -51,7 +48,7 @@ run:
   duration: 100.0
   rate_hz: 20.0            # as fast as a real autopilot's velocity loop can use
   seed: 7
-  settle_s: 20.0           # at 10 m/s and with the lag, a reconfiguration takes 10-15 s to settle
+  settle_s: 20.0           # acceleration-limited vehicles take 10-15 s to reconfigure
 
 uav_defaults:
   max_speed: 10.0          # ArduCopter's default WPNAV_SPEED, PX4's MPC_XY_VEL_MAX is 12

@@ -98,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--vehicle", default="arducopter", help="the profile (ideal, arducopter, px4)")
     fit.add_argument("--plot", type=Path, help="write the figures here (PNG; the loop's beside it, -loop.png)")
     fit.add_argument("--json", type=Path, help="write the figures here as JSON")
+    ctl = bench_sub.add_parser("controller", help="model_based against FATII and proportional on vehicles that lag")
+    ctl.add_argument("--vehicle", default="arducopter", help="the profile of the step and the gusts")
+    ctl.add_argument("--gains", default="0.5,0.75,1,1.25,1.5,2,2.5,3", help="the proportional sweep's gains")
+    ctl.add_argument("--workers", type=int, help="runs at once (default: one per core)")
+    ctl.add_argument("--plot", type=Path, help="write the figure here (PNG)")
+    ctl.add_argument("--json", type=Path, help="write the figures here as JSON")
     cov = bench_sub.add_parser("coverage", help="the coverage engine's speed and accuracy, n = 8 to 2048")
     cov.add_argument("--n", default="8,32,128,512,2048", help="fleet sizes (comma separated)")
     cov.add_argument("--polygon", help="'square', a file (GeoJSON or a list of [x, y], metres) or an inline list")
@@ -222,6 +228,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         except KeyError as exc:
             raise ConfigError("--vehicle", None, str(exc.args[0])) from None
         return bench_profile(args.vehicle, args.plot, args.json)
+    if args.bench == "controller":
+        from gcs.bench_controller import bench_controller
+        from sim_backend.profiles import profile
+
+        try:
+            profile(args.vehicle)
+        except KeyError as exc:
+            raise ConfigError("--vehicle", None, str(exc.args[0])) from None
+        gains = _numbers("--gains", args.gains, float)
+        if not gains or min(gains) <= 0 or (args.workers is not None and args.workers < 1):
+            raise ConfigError("bench controller", None, "--gains needs positive numbers, --workers at least 1")
+        return bench_controller(args.vehicle, args.workers, args.plot, args.json, tuple(gains))
     if args.bench == "coverage":
         from gcs.bench_coverage import bench_coverage
 
