@@ -120,6 +120,20 @@ def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controlle
     )
 
 
+def model_based_gains(config: FleetConfig, controller: Any, mavlink: bool) -> dict[str, dict[str, Any]]:
+    """Per UAV: the vehicle model model_based plans with, its gain k (1/s) and its command's
+    acceleration limit (m/s^2; None: none)."""
+    out: dict[str, dict[str, Any]] = {}
+    for i, uav in enumerate(config.uavs):
+        accel = controller.command_accel(uav.id)
+        out[uav.id] = {
+            "model": config.uav_model(i, mavlink),
+            "k": round(controller.gain(uav.id), 6),
+            "accel": round(accel, 6) if math.isfinite(accel) else None,
+        }
+    return out
+
+
 def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
     if options.mock:
         from gcs.vehicles.mock import MockBackend
@@ -184,6 +198,8 @@ def run_fleet(
         "gcs_version": __version__,
         "battery_base": json.dumps(battery_base(config)),
     }
+    if c.kind == "model_based":  # the gains its models chose: the fleet file may give none
+        info["model_based"] = json.dumps(model_based_gains(config, controller, mavlink=not options.mock))
     viewer = options.viewer and display_available()
     if options.viewer and not viewer:
         print(

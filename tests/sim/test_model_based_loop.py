@@ -93,3 +93,16 @@ def test_the_sitl_examples_fly_model_based_with_the_models_gains_and_settle(tmp_
     assert summary["tracking_error_m"]["settled_rms"] < 0.5
     kinds = [e["kind"] for e in summary["events"]]
     assert kinds.count("leave") == kinds.count("landed") == kinds.count("rejoin") == 2
+
+
+def test_the_recording_says_which_gains_the_models_chose(tmp_path):
+    import json
+
+    from gcs.recording import read_run
+
+    config = load_fleet(ROOT / "examples" / "fleet-ardupilot-sitl.yaml", ["run.duration=1"])
+    rrd = tmp_path / "run.rrd"
+    run_fleet(config, RunOptions(mock=True, rrd=rrd, quiet=True), out=io.StringIO())
+    gains = json.loads(read_run(rrd).info["model_based"])
+    assert set(gains) == {u.id for u in config.uavs}
+    assert all(g["model"] == "arducopter" and 1.0 < g["k"] < 2.5 and g["accel"] > 2.0 for g in gains.values())
