@@ -134,6 +134,7 @@ class MavlinkVehicle(Vehicle):
         self._setpoint_sent_at = -math.inf
         self._hold_stream = False  # PX4: stream zero setpoints while waiting to enter OFFBOARD
         self.time_boot_ms = 0
+        self.rejected: dict[str, int] = {}  # telemetry dropped as impossible, by kind
 
     # -- telemetry ------------------------------------------------------------------------
 
@@ -153,15 +154,21 @@ class MavlinkVehicle(Vehicle):
             return
         if component != self.compid:
             return
-        self.last_heard = now
         if kind == "HEARTBEAT":
             if m.type == mavlink.MAV_TYPE_GCS:
                 return
             if self.autopilot is None:
-                self.autopilot = autopilot_for(m.autopilot, m.type)
+                try:
+                    self.autopilot = autopilot_for(m.autopilot, m.type)
+                except ValueError as exc:  # not a vehicle gcs can fly: not heard, and said once
+                    self._reject("heartbeat", str(exc))
+                    return
             self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.mode = self.autopilot.mode_name(m)
         elif kind == "GLOBAL_POSITION_INT":
+            if abs(m.lat) > 900_000_000 or abs(m.lon) > 1_800_000_000:
+                self._reject("position", f"latitude {m.lat * 1e-7:g}, longitude {m.lon * 1e-7:g} out of range")
+                return
             self.time_boot_ms = m.time_boot_ms
             if m.lat != 0 or m.lon != 0:
                 self.lat, self.lon = m.lat * 1e-7, m.lon * 1e-7
@@ -172,14 +179,21 @@ class MavlinkVehicle(Vehicle):
             self.gps_fix = m.fix_type
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = m.landed_state
-        elif kind == "BATTERY_STATUS":
-            if m.battery_remaining >= 0:
-                self.battery = m.battery_remaining / 100.0
-        elif kind == "SYS_STATUS":
-            if m.battery_remaining >= 0 and math.isnan(self.battery):
+        elif kind in ("BATTERY_STATUS", "SYS_STATUS"):
+            if m.battery_remaining > 100:  # -1 is "unknown"; above 100 % is no reading at all
+                self._reject("battery", f"{m.battery_remaining} % remaining")
+                return
+            if m.battery_remaining >= 0 and (kind == "BATTERY_STATUS" or math.isnan(self.battery)):
                 self.battery = m.battery_remaining / 100.0
         elif kind == "COMMAND_ACK":
             self._acks[m.command] = m.result
+        self.last_heard = now  # only what was accepted keeps the link alive
+
+    def _reject(self, what: str, why: str) -> None:
+        """Telemetry that cannot be true: dropped, counted, and said once per kind."""
+        self.rejected[what] = self.rejected.get(what, 0) + 1
+        if self.rejected[what] == 1:
+            self._events(self.id, "telemetry_rejected", f"{what}: {why}")
 
     @property
     def position_ok(self) -> bool:
