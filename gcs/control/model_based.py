@@ -288,9 +288,9 @@ class ModelBasedController:
             size = np.hypot(e[:, 0], e[:, 1])
             near = (np.clip(1.0 - size / self.coupling_m, 0.0, 1.0) * coupled)[:, None]
             travel = near * centroid_feedforward(centroid_motion, e, FEEDBACK_FLOOR) + (1.0 - near) * e
-        # The feedback gets the acceleration the open loop leaves (the estimate's cancellation
-        # needs sum_j |d_j| |F_j| w_j at most), and brakes within it: a sqrt curve steeper than
-        # the rate limit lets it follow would overshoot, and a rate-limited loop limit-cycles.
+        # The feedback gets the acceleration the open loop leaves (what the cancellation of the
+        # estimate needs at most, ``_cancel_accel``), and brakes within it: a sqrt curve steeper
+        # than the rate limit lets it follow would overshoot, and a rate-limited loop limit-cycles.
         budget = np.maximum(MIN_FEEDBACK_SHARE * accel, accel - self._cancel_accel(slots))
         wanted = sqrt_feedback(travel + ahead, gain, BRAKE_SHARE * budget)
         u = saturate(open_loop + rate_limit(wanted, fed_back[:, 0], budget * dt), max_speed)
