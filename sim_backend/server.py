@@ -9,9 +9,11 @@ a selector, the plant integrated for all vehicles at once, telemetry sent when i
 
 from __future__ import annotations
 
+import errno
 import math
 import selectors
 import socket
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -50,6 +52,7 @@ class Endpoint:
     sent: int = 0
     closed_until: float | None = None  # TCP: the port is closed (the instance restarting) until then
     connections: int = 0  # TCP connections accepted
+    claim: socket.socket | None = None  # udpin: held while this process serves the endpoint
 
     def write(self, data: bytes) -> None:
         try:
@@ -73,18 +76,37 @@ def _host_port(text: str) -> tuple[str, int]:
     return host or "127.0.0.1", int(port)
 
 
+def _claim(url: str) -> socket.socket | None:
+    """Hold ``url`` for this process, so that a second ``gcs sim`` on it fails at start.
+
+    Where gcs listens the mock sends from an ephemeral port, so no bind would collide: a
+    leftover sim would fly a second set of vehicles with the same system ids into gcs's port.
+    A Linux abstract socket named after the endpoint is the lock (freed when the process dies,
+    however it dies); elsewhere there is none.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    lock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        lock.bind(f"\0gcs-sim {url}")
+    except OSError:
+        lock.close()
+        raise OSError(errno.EADDRINUSE, f"another gcs sim serves {url} already") from None
+    return lock
+
+
 def open_endpoint(url: str) -> Endpoint:
-    """The mock side of a gcs connection string."""
+    """The mock side of a gcs connection string. OSError: the port, or the endpoint, is taken."""
     scheme, _, rest = url.partition(":")
     if scheme in ("udpin", "udp"):  # gcs listens: send to it from an ephemeral port
+        claim = _claim(url)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(("127.0.0.1" if _host_port(rest)[0] in ("127.0.0.1", "localhost", "0.0.0.0") else "", 0))
         sock.setblocking(False)
         host, port = _host_port(rest)
-        return Endpoint(url, sock, ("127.0.0.1" if host in ("0.0.0.0", "") else host, port))
-    if scheme == "udpout":  # gcs sends to us: listen there, answer whoever wrote
+        return Endpoint(url, sock, ("127.0.0.1" if host in ("0.0.0.0", "") else host, port), claim=claim)
+    if scheme == "udpout":  # gcs sends to us: listen there (exclusively), answer whoever wrote
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         sock.bind(_host_port(rest))
         sock.setblocking(False)
         return Endpoint(url, sock, None)
@@ -206,6 +228,8 @@ class SimFleet:
                     endpoint.peer = peer
         except (BlockingIOError, ConnectionRefusedError, ConnectionResetError):
             return
+        if not endpoint.tcp:  # a datagram holds whole frames: a truncated one must not spill over
+            endpoint.parser = _parser()
         for message in endpoint.parser.parse_buffer(data) or []:
             if message.get_type() == "BAD_DATA":
                 continue
@@ -332,6 +356,8 @@ class SimFleet:
             endpoint.sock.close()
             if endpoint.listener is not None and endpoint.listener is not endpoint.sock:
                 endpoint.listener.close()
+            if endpoint.claim is not None:
+                endpoint.claim.close()
         self.selector.close()
 
     def describe(self) -> list[str]:

@@ -10,6 +10,7 @@ mission's start so that the loop does not drift, and records how late each tick 
 
 from __future__ import annotations
 
+import errno
 import math
 import time
 from collections.abc import Callable
@@ -97,7 +98,10 @@ class MavlinkBackend(Backend):
             except ValueError as exc:  # not a connection string gcs knows
                 raise ConfigError(source, key, str(exc)) from None
             except OSError as exc:  # a UDP port gcs cannot bind (a TCP peer not there yet is retried)
-                raise ConfigError(source, key, f"cannot open {url!r}: {exc}") from None
+                why = str(exc)
+                if exc.errno == errno.EADDRINUSE:
+                    why = "the port is in use: another gcs, MAVProxy or QGroundControl listens on it"
+                raise ConfigError(source, key, f"cannot open {url!r}: {why}") from None
         return self.links[url]
 
     def _all(self) -> list[MavlinkVehicle]:

@@ -6,11 +6,14 @@ with pymavlink's MAVLink objects itself, and routes each message to the vehicle 
 sent it. One reader thread serves every link; it only parses and hands messages over: all state
 changes and all sending happen on the control loop's thread.
 
-UDP endpoints use pymavlink's transports (``udpin:``, ``udpout:``). TCP has its own
-(``TcpTransport``): ArduPilot SITL's TCP port takes one client, is not listening until the
-instance has started, and closes when the instance stops or restarts, so a refused or closed
-connection is a link to try again, in the background, with backoff; pymavlink's TCP transport
-retries by sleeping in the caller's thread and breaks when the peer goes away.
+UDP and TCP transports are gcs's own. UDP (``UdpTransport``): pymavlink's ``udpin`` binds
+with SO_REUSEADDR (two programs on one port) and grows its set of senders on one thread while
+another iterates it to send; and each datagram is parsed from a clean state, so a truncated
+frame cannot swallow the next datagram's. TCP (``TcpTransport``): ArduPilot SITL's TCP port
+takes one client, is not listening until the instance has started, and closes when the
+instance stops or restarts, so a refused or closed connection is a link to try again, in the
+background, with backoff; pymavlink's TCP transport retries by sleeping in the caller's
+thread and breaks when the peer goes away.
 """
 
 from __future__ import annotations
@@ -26,7 +29,6 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 GCS_SYSTEM_ID = 255
@@ -37,6 +39,9 @@ Handler = Callable[[Any], None]
 RETRY_FIRST_S = 0.5  # a refused or closed TCP connection is tried again after this...
 RETRY_MAX_S = 5.0  # ... doubling up to this
 OUTBOX_MAX_BYTES = 1 << 16  # a TCP peer that does not read: what is queued beyond this is dropped
+PEER_FORGET_S = 10.0  # a udpin sender silent this long is no longer sent to (a vehicle that moved port)
+MAX_PEERS = 64  # ... and at most this many are: the most recently heard
+READ_BATCH = 256  # datagrams read per wake-up, so one flooded link cannot starve the others
 
 
 def _host_port(text: str, url: str) -> tuple[str, int]:
@@ -181,22 +186,47 @@ class TcpTransport:
 
 
 class UdpTransport:
-    """pymavlink's UDP transports (``udpin:`` listens, ``udpout:`` sends): always up."""
+    """A UDP socket of gcs's own: ``udpin:`` listens (and answers every recent sender),
+    ``udpout:`` sends to one address. Always up.
+
+    pymavlink's UDP transports do not fit a ground station: ``udpin`` binds with SO_REUSEADDR,
+    so a second program on the port takes the first one's vehicles, and it adds every sender to
+    a set the reader thread grows while the control thread iterates it to send. Here the peers
+    are a dict guarded by a lock, forgotten after PEER_FORGET_S of silence and at most
+    MAX_PEERS, and the socket is bound exclusively: a port in use is an error at start.
+    """
 
     generation = 0
     wants_write = False
     up = True
     state = "up"
     reason = ""
+    datagrams = True  # every read is whole datagrams: a frame never continues in the next one
 
-    def __init__(self, url: str, source_system: int, source_component: int) -> None:
-        self.conn = mavutil.mavlink_connection(
-            url, source_system=source_system, source_component=source_component, dialect="ardupilotmega"
-        )
+    def __init__(self, url: str, clock: Callable[[], float] = time.monotonic) -> None:
+        scheme, _, rest = url.partition(":")
+        host, port = _host_port(rest, url)
+        self.clock = clock
+        self.listening = scheme in ("udpin", "udp")
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.listening:
+                self.sock.bind((host, port))
+                self._fixed: tuple[str, int] | None = None
+            else:
+                self.sock.bind(("0.0.0.0", 0))
+                self._fixed = (socket.gethostbyname(host), port)
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self._lock = threading.Lock()
+        self._peers: dict[tuple[str, int], float] = {}  # address -> last heard (udpin)
         self.events: deque[tuple[str, str]] = deque(maxlen=1)
+        self.dropped_datagrams = 0
 
     def fileno(self) -> int | None:
-        return self.conn.port.fileno()
+        return self.sock.fileno()
 
     def next_attempt_in(self, now: float) -> float:
         return float("inf")
@@ -207,27 +237,60 @@ class UdpTransport:
     def on_writable(self) -> None:
         """Never asked for."""
 
+    @property
+    def peers(self) -> list[tuple[str, int]]:
+        """Where a write goes: the fixed address (udpout), or every sender heard lately (udpin)."""
+        if self._fixed is not None:
+            return [self._fixed]
+        now = self.clock()
+        with self._lock:
+            for address in [a for a, t in self._peers.items() if now - t > PEER_FORGET_S]:
+                del self._peers[address]
+            return list(self._peers)
+
+    def read_datagrams(self) -> list[bytes]:
+        """Every datagram waiting (at most READ_BATCH), noting who sent each."""
+        out: list[bytes] = []
+        now = self.clock()
+        for _ in range(READ_BATCH):
+            try:
+                data, address = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # an ICMP "port unreachable" from an earlier send: nothing to read
+                break
+            if self.listening:
+                with self._lock:
+                    self._peers.pop(address, None)  # re-inserted last: the dict is oldest-first
+                    self._peers[address] = now
+                    while len(self._peers) > MAX_PEERS:
+                        del self._peers[next(iter(self._peers))]
+            out.append(data)
+        return out
+
     def read(self) -> bytes:
-        data = self.conn.recv()
-        return bytes(data) if data else b""
+        return b"".join(self.read_datagrams())
 
     def write(self, buf: bytes) -> None:
-        with contextlib.suppress(OSError):
-            self.conn.write(buf)
+        for address in self.peers:
+            try:
+                self.sock.sendto(buf, address)
+            except OSError:  # a full buffer, an unreachable peer: lost, as over a radio
+                self.dropped_datagrams += 1
 
     def close(self) -> None:
-        with contextlib.suppress(OSError, AttributeError):
-            self.conn.close()
+        with contextlib.suppress(OSError):
+            self.sock.close()
 
 
-def open_transport(url: str, source_system: int, source_component: int) -> TcpTransport | UdpTransport:
+def open_transport(url: str) -> TcpTransport | UdpTransport:
     """The transport of a connection string. ValueError: not one gcs knows; OSError: cannot bind."""
     scheme = url.partition(":")[0]
     if scheme in ("tcp", "tcpout"):
         return TcpTransport(url)
     if scheme in ("udpin", "udpout", "udp"):
         _host_port(url.partition(":")[2], url)
-        return UdpTransport(url, source_system, source_component)
+        return UdpTransport(url)
     raise ValueError(f"{url!r}: gcs flies udpin:, udpout: and tcp: endpoints")
 
 
@@ -236,7 +299,7 @@ class Link:
 
     def __init__(self, url: str, source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID) -> None:
         self.url = url
-        self.transport = open_transport(url, source_system, source_component)
+        self.transport = open_transport(url)
         self._encoder = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._parser = self._new_parser()
         self._generation = self.transport.generation
@@ -257,6 +320,17 @@ class Link:
 
     def read(self) -> list[Any]:
         """Every whole message in what has arrived (never blocks: the selector said there is data)."""
+        if isinstance(self.transport, UdpTransport):
+            messages: list[Any] = []
+            for datagram in self.transport.read_datagrams():
+                # A datagram holds whole frames: what a truncated one leaves must not swallow
+                # the start of the next datagram, so every datagram is parsed from a clean state.
+                self.bytes_in += len(datagram)
+                messages += self._parse(datagram)
+                if self._parser.buf_len() > 0:
+                    self.bad_data += 1
+                    self._reset_parser()
+            return messages
         data = self.transport.read()
         if self.transport.generation != self._generation:  # a new connection: no half message
             self._generation = self.transport.generation
@@ -264,10 +338,20 @@ class Link:
         if not data:
             return []
         self.bytes_in += len(data)
+        return self._parse(data)
+
+    def _parse(self, data: bytes) -> list[Any]:
         messages = self._parser.parse_buffer(data) or []
         good = [m for m in messages if m.get_type() != "BAD_DATA"]
         self.bad_data += len(messages) - len(good)
         return good
+
+    def _reset_parser(self) -> None:
+        parser = self._parser
+        parser.buf = bytearray()
+        parser.buf_index = 0
+        parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        parser.have_prefix_error = False
 
     def send(self, message: Any) -> None:
         """Encode with gcs's own system id and a fresh sequence number, and write."""
