@@ -40,5 +40,7 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         wall_time_s=wall,
         rrd=str(path),
         interrupted=bool(run.end.get("interrupted", not run.end)),
+        late_ticks=run.end.get("late_ticks"),
+        skipped_ticks=run.end.get("skipped_ticks"),
         battery_base=json.loads(info["battery_base"]) if info.get("battery_base") else None,
     )

@@ -1,9 +1,15 @@
 """The rerun recording of a run: written tick by tick, and read back by ``gcs inspect``.
 
-Writing: ticks are buffered and sent every ``flush_every`` ticks as columns (``send_columns``),
-then flushed to the file, so that even a ``kill -9`` leaves a recording readable up to its last
-flush. Per tick it holds the region polygon, the Voronoi cells, the targets, the UAVs and the
-USV on the map; per-UAV tracking errors as time series; the fleet's state as plain values
+Writing: the control loop only appends each tick to a buffer; every ``flush_every`` ticks the
+full buffer is handed to one writer thread (a bounded queue), which builds the columns, sends them
+(``send_columns``) and flushes them to the file, so that even a ``kill -9`` leaves a recording
+readable up to its last flush. A loop paced by the wall clock (MAVLink) never waits for it: when
+the writer falls so far behind that the queue is full, a batch is dropped whole and counted
+(``run/end`` dropped_ticks), since the vehicles come before the record. In simulated time (the
+mock) the loop waits for each batch to be written instead.
+
+Per tick it holds the region polygon, the Voronoi cells, the targets, the UAVs and the USV on the
+map; per-UAV tracking errors as time series; the fleet's state as plain values
 (``fleet/state``, float64, what ``gcs inspect`` recomputes the summary from); and the events.
 
 Timelines: ``sim_time`` (mission seconds) and ``tick``.
@@ -11,10 +17,14 @@ Timelines: ``sim_time`` (mission seconds) and ``tick``.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import queue
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import uuid
 import warnings
 from collections.abc import Iterator, Sequence
@@ -183,15 +193,36 @@ CELL_PALETTE = [  # one colour per UAV's cell (tab10)
 ]
 
 
+WARN_EVENTS = ("region_repaired", "lost", "late_ticks", "recording_dropped")  # shown as warnings in the log
+
+
 @dataclass
 class _Buffer:
     t: list[float] = field(default_factory=list)
     tick: list[int] = field(default_factory=list)
     records: list[TickRecord] = field(default_factory=list)
+    written: threading.Event | None = None  # set by the writer when done with it, if someone waits
+
+
+class RecordingWriteError(Exception):
+    """The writer thread failed, or did not finish: the recording lacks what it had not written."""
+
+
+QUEUE_BATCHES = 4  # full buffers waiting for the writer (4 x 2 s of mission) before one is dropped
+CLOSE_TIMEOUT_S = 120.0  # how long close() waits for the writer to write what is queued
 
 
 class Recorder:
-    """Writes a run to ``path`` as a rerun recording."""
+    """Writes a run to ``path`` as a rerun recording, from a writer thread of its own.
+
+    ``add_tick`` (the control loop) only appends to a buffer and hands it to the writer every
+    ``flush_every`` ticks (or ``flush_every_s`` of mission time, whichever comes first).
+    A buffer that finds the queue full is dropped whole and counted (``dropped_ticks``): a loop
+    paced by the wall clock must not wait. ``wait_for_writer``: the loop waits instead until each
+    buffer is written, as where time is simulated: waiting costs only wall time there, nothing is
+    dropped, and a ``kill -9`` loses no more than the buffer. After ``__init__`` only the writer
+    thread uses the stream, until ``close`` has joined it: rerun orders what one thread sends, not
+    what two threads send."""
 
     def __init__(
         self,
@@ -201,14 +232,28 @@ class Recorder:
         flush_every: int = 25,
         sigma: Sequence[float] = (30.0, 30.0),
         viewer: bool = False,
+        wait_for_writer: bool = False,
+        queue_batches: int = QUEUE_BATCHES,
+        flush_every_s: float | None = None,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.ids: list[str] = list(info["uavs"])
         self.flush_every = max(1, flush_every)
+        # Also by mission time: a loop that skips ticks (over MAVLink) fills a buffer more slowly.
+        self.flush_every_s = flush_every_s
+        self.wait_for_writer = wait_for_writer
         self._buffer = _Buffer()
         self._tick = 0
         self._closed = False
+        self._drained = False
+        self.dropped_ticks = 0  # ticks of whole batches dropped because the writer was behind
+        self.dropped_batches = 0
+        self.dropped_event: Event | None = None  # what close() logged about them, if any
+        self._last_t = 0.0
+        self._queue: queue.Queue[_Buffer | None] = queue.Queue(maxsize=max(1, queue_batches))
+        self._error: BaseException | None = None  # the writer's first failure, raised by close()
+        self._unwritten = 0  # ticks the writer could not write (at its failure and after it)
         # Ticks arrive as whole columns every flush, so the batcher has nothing to gather: it only
         # woke up every few milliseconds and took CPU from the control loop.
         self.rec = rr.RecordingStream(
@@ -245,23 +290,70 @@ class Recorder:
         self.rec.log("fleet/battery", rr.SeriesLines(names=self.ids), static=True)
         self.rec.log("fleet/covering", rr.SeriesLines(names=["covering"]), static=True)
         self.rec.log("fleet/airborne", rr.SeriesLines(names=["airborne"]), static=True)
+        # Blocking: all of this thread's data is in the file before the writer thread starts.
         self.rec.flush()
+        self._writer = threading.Thread(target=self._write_loop, name="gcs-recorder", daemon=True)
+        self._writer.start()
 
     def add_tick(self, record: TickRecord) -> None:
+        """Called by the control loop: appends, and hands a full buffer over; never writes."""
         self._buffer.t.append(record.t)
         self._buffer.tick.append(self._tick)
         self._buffer.records.append(record)
         self._tick += 1
-        if len(self._buffer.records) >= self.flush_every:
+        self._last_t = record.t
+        buf = self._buffer
+        if len(buf.records) >= self.flush_every or (
+            self.flush_every_s is not None and record.t - buf.t[0] >= self.flush_every_s - 1e-9
+        ):
             self.flush()
 
     def flush(self) -> None:
-        """Send the buffered ticks and push them to the file."""
+        """Hand the buffered ticks to the writer thread (which sends them and flushes the file)."""
+        self._hand_over(self.wait_for_writer)
+
+    def _hand_over(self, wait: bool, deadline: float | None = None) -> None:
+        """Queue the buffer for the writer. ``wait``: for room, and until it is written (until
+        ``deadline``, time.monotonic(), or ``CLOSE_TIMEOUT_S``); else a buffer that finds no room
+        is dropped, and counted."""
         buf = self._buffer
-        if buf.records:
-            self._send(buf)
-            self._buffer = _Buffer()
-        self.rec.flush()
+        if not buf.records:
+            return
+        self._buffer = _Buffer()
+        if deadline is None:
+            deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        if wait:
+            buf.written = threading.Event()
+        try:
+            if wait:
+                self._queue.put(buf, timeout=max(0.0, deadline - time.monotonic()))
+            else:
+                self._queue.put_nowait(buf)
+        except queue.Full:
+            self.dropped_batches += 1
+            self.dropped_ticks += len(buf.records)
+            return
+        if buf.written is not None:  # a writer stuck that long: close() says so
+            buf.written.wait(timeout=max(0.0, deadline - time.monotonic()))
+
+    def _write_loop(self) -> None:
+        """The writer thread: each queued buffer to columns, to the stream, to the file."""
+        while True:
+            buf = self._queue.get()
+            if buf is None:  # close(): everything before it has been written
+                return
+            try:
+                if self._error is not None:  # failed once: keep draining, so the loop never blocks
+                    self._unwritten += len(buf.records)
+                    continue
+                self._send(buf)
+                self.rec.flush()
+            except BaseException as exc:  # kept for close(): the loop must not die of it
+                self._error = exc
+                self._unwritten += len(buf.records)
+            finally:
+                if buf.written is not None:
+                    buf.written.set()
 
     def _send(self, buf: _Buffer) -> None:
         rec, records = self.rec, buf.records
@@ -354,29 +446,68 @@ class Recorder:
         )
         for row, record in enumerate(records):
             for event in record.events:
-                rec.set_time("sim_time", duration=buf.t[row])
-                rec.set_time("tick", sequence=buf.tick[row])
-                text = f"t={event.t:.2f}s {event.uav or 'fleet'}: {event.kind}" + (
-                    f" ({event.detail})" if event.detail else ""
-                )
-                level = rr.TextLogLevel.WARN if event.kind in ("region_repaired", "lost") else rr.TextLogLevel.INFO
-                rec.log(
-                    "events",
-                    rr.TextLog(text, level=level),
-                    rr.AnyValues(
-                        event_t=event.t, event_uav=event.uav, event_kind=event.kind, event_detail=event.detail
-                    ),
-                )
+                self._log_event(event, buf.tick[row], buf.t[row])
+
+    def _log_event(self, event: Event, tick: int, t: float | None = None) -> None:
+        # rerun's time context is per thread: set here, by whichever thread logs the event.
+        rec = self.rec
+        rec.set_time("sim_time", duration=event.t if t is None else t)
+        rec.set_time("tick", sequence=max(0, tick))
+        text = f"t={event.t:.2f}s {event.uav or 'fleet'}: {event.kind}" + (f" ({event.detail})" if event.detail else "")
+        level = rr.TextLogLevel.WARN if event.kind in WARN_EVENTS else rr.TextLogLevel.INFO
+        rec.log(
+            "events",
+            rr.TextLog(text, level=level),
+            rr.AnyValues(event_t=event.t, event_uav=event.uav, event_kind=event.kind, event_detail=event.detail),
+        )
+
+    def drain(self) -> None:
+        """Have the writer write what is buffered and queued, and wait for it (at most
+        ``CLOSE_TIMEOUT_S``); no more ticks after this. Its failures are for ``close`` to raise."""
+        if self._drained:
+            return
+        self._drained = True
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        self._hand_over(True, deadline)  # the loop is over: the last buffer waits, it is not dropped
+        with contextlib.suppress(queue.Full):  # a writer stuck for that long: close() says so
+            self._queue.put(None, timeout=max(0.0, deadline - time.monotonic()))
+        self._writer.join(timeout=max(0.0, deadline - time.monotonic()))
 
     def close(self, end: dict[str, Any]) -> None:
-        """Write what is buffered and the end-of-run values, and finish the file (footer)."""
+        """Write what is buffered and queued (``drain``), the end-of-run values (with
+        ``dropped_ticks``) and the file's footer. Raises ``RecordingWriteError`` if the writer
+        failed (or did not finish), after writing the end where it still can."""
         if self._closed:
             return
         self._closed = True
-        self.flush()
-        self.rec.log("run/end", rr.AnyValues(**end), static=True)
-        self.rec.flush()
-        self.rec.disconnect()
+        self.drain()
+        if self._writer.is_alive():  # the stream is still the writer's: leave the file as it is
+            raise RecordingWriteError(
+                f"{self.path}: the recording's writer did not finish within {CLOSE_TIMEOUT_S:.0f} s;"
+                " the file ends at its last flush, without run/end"
+            )
+        # The writer has flushed (blocking) all it sent: what this thread sends now comes after it.
+        try:
+            if self.dropped_ticks:
+                self.dropped_event = Event(
+                    self._last_t,
+                    "",
+                    "recording_dropped",
+                    f"{self.dropped_ticks} ticks in {self.dropped_batches} batches not recorded:"
+                    " the writer fell behind, and the control loop does not wait for it",
+                )
+                self._log_event(self.dropped_event, self._tick - 1)
+            self.rec.log("run/end", rr.AnyValues(**end, dropped_ticks=self.dropped_ticks), static=True)
+            self.rec.flush()
+            self.rec.disconnect()
+        except Exception as exc:
+            if self._error is None:
+                raise RecordingWriteError(f"{self.path}: could not finish the recording: {exc}") from exc
+        if self._error is not None:
+            raise RecordingWriteError(
+                f"{self.path}: the recording's writer failed ({type(self._error).__name__}: {self._error});"
+                f" {self._unwritten} ticks not written"
+            ) from self._error
 
 
 # ---------------------------------------------------------------------------------------------

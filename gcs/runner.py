@@ -32,7 +32,7 @@ from gcs.config import FleetConfig, dump_fleet
 from gcs.control import Controller, make_controller
 from gcs.fleet import Event, FleetManager, TickRecord
 from gcs.live import RunView
-from gcs.recording import Recorder
+from gcs.recording import Recorder, RecordingWriteError
 from gcs.regions import build_region
 from gcs.summary import RunMetrics
 from gcs.vehicles.base import Backend
@@ -212,13 +212,19 @@ def run_fleet(
         info,
         dump_fleet(config),
         flush_every=max(1, round(FLUSH_EVERY_S / dt)),
+        flush_every_s=FLUSH_EVERY_S,
         sigma=config.density.sigma,
         viewer=viewer,
+        # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
+        # time cannot: there a batch the writer has no room for is dropped, and counted.
+        wait_for_writer=options.mock,
     )
     metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt, arrival_m=config.run.arrival_m)
     events: list[Event] = []
     stop = _Stop()
     interrupted = False
+    skipped = 0  # ticks the loop skipped to stay on time (MAVLink; never the mock)
+    recording_error: RecordingWriteError | None = None
     progress = RunView(out, ticks, duration, backend.mode, enabled=not options.quiet, live=options.live)
     started = time.perf_counter()
     try:
@@ -233,12 +239,16 @@ def run_fleet(
             )
             backend.start_mission()
             started = time.perf_counter()
-            for k in range(ticks):
+            k, last = 0, -1
+            while k < ticks:
                 if stop.requested:
                     interrupted = True
                     break
                 t = k * dt
-                record = fleet.tick(t, dt)
+                # After skipped ticks, this one spans all the time since the last (waypoints,
+                # c_dot and the controllers' integration are per second, not per tick).
+                record = fleet.tick(t, dt if k == last + 1 else (k - last) * dt)
+                last = k
                 recorder.add_tick(record)
                 metrics.add(
                     record.t,
@@ -254,18 +264,44 @@ def run_fleet(
                 for event in record.events:
                     events.append(event)
                     progress.event(event)
+                    if event.kind == "late_ticks":  # the backend found the rate out of reach: say it
+                        print(f"gcs: warning: {event.detail}", file=sys.stderr)
                 if on_tick is not None:
                     on_tick(record)
                 progress.update(k + 1, record)
-                backend.advance_to(t + dt)
+                # A loop more than a period behind goes on with the next deadline ahead, so that
+                # the mission ends on time (only a wall-clock backend ever skips).
+                following = backend.next_tick(k + 1)
+                if following == k + 1:
+                    backend.advance_to(t + dt)
+                else:
+                    skipped += min(following, ticks) - (k + 1)
+                    backend.advance_to(min(following, ticks) * dt)
+                k = following
             interrupted = interrupted or stop.requested
     finally:
         fleet.hold_all()
         backend.hold_all_and_wait()
+        recorder.drain()  # what is queued is written: the wall time includes the recording
         wall = time.perf_counter() - started
-        recorder.close({"wall_time_s": wall, "ticks": metrics.ticks, "interrupted": interrupted})
+        late = int(backend.late_ticks)
+        try:
+            recorder.close(
+                {
+                    "wall_time_s": wall,
+                    "ticks": metrics.ticks,
+                    "interrupted": interrupted,
+                    "late_ticks": late,
+                    "skipped_ticks": skipped,
+                }
+            )
+        except RecordingWriteError as exc:  # the vehicles and the summary first; said below
+            recording_error = exc
         backend.close()
         progress.done()
+    if recorder.dropped_event is not None:
+        events.append(recorder.dropped_event)
+        print(f"gcs: warning: the recording: {recorder.dropped_event.detail}", file=sys.stderr)
     summary = metrics.summary(
         mode=backend.mode,
         controller=c.kind,
@@ -275,10 +311,15 @@ def run_fleet(
         rrd=str(rrd),
         interrupted=interrupted,
         battery_base=battery_base(config),
+        late_ticks=late,
+        skipped_ticks=skipped,
     )
     if options.summary is not None:
         options.summary.parent.mkdir(parents=True, exist_ok=True)
         options.summary.write_text(json.dumps(summary, indent=2) + "\n")
+    if recording_error is not None:  # the run itself went on; its record is not whole: status 1
+        print(f"gcs: error: {recording_error}", file=sys.stderr)
+        return summary, 1
     return summary, (130 if interrupted else 0)
 
 
@@ -315,6 +356,12 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  battery         {battery['policy']}: covering mean {cover['mean']:.2f} of bound"
             f" {bound['covering']:.2f} ({100 * ratio:.0f}%)"
             f"   lowest in air {'n/a' if low is None else f'{100 * low:.0f}%'}   critical {battery['critical']}"
+        )
+    late, skipped = summary.get("late_ticks"), summary.get("skipped_ticks")
+    if late or skipped:  # the loop did not keep its period (only over MAVLink)
+        lines.append(
+            f"  pacing          late ticks {'n/a' if late is None else late} (over half a period)"
+            f"   skipped ticks {skipped or 0} (to end on time)"
         )
     kinds: dict[str, int] = {}
     for event in summary["events"]:

@@ -126,8 +126,17 @@ def arrived_mask(t: NDArray[np.float64], error: NDArray[np.float64], arrival_m: 
     return t[:, None] >= np.nan_to_num(arrived, nan=-np.inf)[None, :]
 
 
+def skipped_in(t: NDArray[np.float64], dt: float) -> int:
+    """Ticks missing between the recorded ones (a loop that skipped ticks to stay on time)."""
+    if t.size < 2:
+        return 0
+    gaps = np.rint(np.diff(np.sort(t)) / dt).astype(np.int64) - 1
+    return int(gaps[gaps > 0].sum())
+
+
 def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, **meta: Any) -> dict[str, Any]:
-    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time.
+    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time,
+    and the loop's pacing (late_ticks, skipped_ticks).
 
     Settled: every tick at least settle_s after the start and after every change of the covering
     set, and for each UAV after its first arrival (within ``arrival_m`` of its centroid)."""
@@ -176,6 +185,11 @@ def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0
         "min_separation_m": None if separation == float("inf") else separation,
         "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else 0.0,
         "time_outside_region_s": round(outside_ticks * dt, 6),
+        # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
+        # late, and ticks skipped because the loop was more than a period behind. Not given (a
+        # summary recomputed from a recording's ticks): None for the first, the gaps in t for the second.
+        "late_ticks": None if meta.get("late_ticks") is None else int(meta["late_ticks"]),
+        "skipped_ticks": int(meta["skipped_ticks"]) if meta.get("skipped_ticks") is not None else skipped_in(run.t, dt),
         "battery": battery_summary(run, meta.get("events", []), meta.get("battery_base")),
         "rrd": meta.get("rrd"),
     }

@@ -112,6 +112,7 @@ class Backend(ABC):
 
     vehicles: dict[str, Vehicle]  # in fleet-file order
     mode: str  # "mock" or "mavlink": reported in the run summary, never branched on by the fleet
+    late_ticks: int = 0  # ticks that began more than half a period late (a wall-clock backend)
 
     def telemetry(self) -> FleetTelemetry:
         """Every vehicle's latest report, in fleet-file order."""
@@ -124,6 +125,10 @@ class Backend(ABC):
     @abstractmethod
     def advance_to(self, t: float) -> None:
         """Let time run until mission time t (s): integrate the mock, or wait for the clock."""
+
+    def next_tick(self, k: int) -> int:
+        """The tick to run after tick k - 1: k, unless a wall clock has passed its deadline."""
+        return k
 
     def drain_events(self) -> list[tuple[str, str, str]]:
         """What the vehicles said since the last call: (uav id, kind, detail); none by default."""

@@ -5,7 +5,9 @@ their system id. Positions come from GLOBAL_POSITION_INT and are converted, for 
 at once, to the shared ENU frame around the fleet file's ``origin``. The USV is a MAVLink boat
 (``usv.endpoint``) or, without one, the fleet file's constant-velocity USV in mission time.
 Time is the wall clock: ``advance_to(t)`` sleeps until the tick's deadline, scheduled from the
-mission's start so that the loop does not drift, and records how late each tick woke up.
+mission's start so that the loop does not drift, and records how late each tick woke up; a loop
+more than a period behind skips to the next deadline ahead (``next_tick``), so that a mission
+ends on time, and a rate the loop cannot keep is said once (a ``late_ticks`` event).
 """
 
 from __future__ import annotations
@@ -90,6 +92,13 @@ class MavlinkBackend(Backend):
         self._t0: float | None = None
         self._heartbeat_sent = -math.inf
         self.lateness: list[float] = []  # s each tick woke after its deadline
+        self.late_ticks = 0  # ticks that started more than half a period after their deadline
+        self.sleep: Callable[[float], None] = time.sleep  # the pacing's wait (a test's, with its clock)
+        self._period = 1.0 / config.run.rate_hz
+        self._tick_started: float | None = None  # when the running tick began (None: tick 0)
+        self._costs: list[float] = []  # s from start to end of each tick since the last rate check
+        self._next_rate_check = 1.0  # mission s: the rate is judged once a second, from 1 s on
+        self._rate_said = False
 
     def _link(self, url: str, source: str, key: str) -> Link:
         if url not in self.links:
@@ -178,8 +187,51 @@ class MavlinkBackend(Backend):
         deadline = self._t0 + t
         delay = deadline - self.clock()
         if delay > 0:
-            time.sleep(delay)
-        self.lateness.append(max(0.0, self.clock() - deadline))
+            self.sleep(delay)
+        woke = self.clock()
+        late = max(0.0, woke - deadline)
+        self.lateness.append(late)
+        if late > 0.5 * self._period:
+            self.late_ticks += 1
+        self._tick_started = woke
+
+    def next_tick(self, k: int) -> int:
+        """The tick to run once tick k - 1 has ended: k, or, when the loop is more than a period
+        behind k's deadline, the first tick whose deadline is still ahead. The ticks between are
+        skipped, so that the mission ends on time: setpoints that pile up late are worth less
+        than fewer on time, and an autopilot that waits for them falls into its failsafe."""
+        if self._t0 is None:
+            self.start_mission()
+        assert self._t0 is not None
+        now = self.clock()
+        if self._tick_started is not None:  # tick 0's cost is left out: it warms up caches
+            self._note_tick_cost(now - self._tick_started, now - self._t0)
+        behind = now - self._t0 - k * self._period
+        if behind <= self._period:
+            return k
+        return max(k + 1, math.ceil((now - self._t0) / self._period))
+
+    def _note_tick_cost(self, cost: float, mission_s: float) -> None:
+        """Once a second of mission: a median tick that costs more than the period means the rate
+        cannot be kept; say so once (an event, which gcs run also prints as a warning)."""
+        if self._rate_said:
+            return
+        self._costs.append(cost)
+        if mission_s < self._next_rate_check or len(self._costs) < 2:
+            return
+        median = float(np.median(self._costs))
+        self._costs = []
+        self._next_rate_check = mission_s + 1.0
+        if median <= self._period:
+            return
+        self._rate_said = True
+        self._event(
+            "",
+            "late_ticks",
+            f"run.rate_hz {1.0 / self._period:g} cannot be kept: a tick takes {median * 1e3:.3g} ms"
+            f" (median), more than the {self._period * 1e3:.3g} ms period; about {1.0 / median:.3g} Hz"
+            " can be; ticks are skipped to keep the mission on time",
+        )
 
     # -- before the mission, and after it ----------------------------------------------------
 
