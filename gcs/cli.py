@@ -115,13 +115,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from gcs.config import load_fleet
+    from gcs.config import check_run_length, load_fleet
     from gcs.runner import RunOptions, format_summary, run_fleet
 
     overrides = list(args.overrides)
     if args.seed is not None:
         overrides.append(f"run.seed={args.seed}")
     config = load_fleet(args.fleet, overrides)
+    if args.duration is not None:  # the run's length is bounded as run.duration is
+        check_run_length(config, args.duration, f"{args.fleet} (--duration {args.duration:g})")
     options = RunOptions(
         mock=args.mock,
         duration=args.duration,

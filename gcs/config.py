@@ -7,12 +7,14 @@ names the file, the dotted key and the problem; the CLI turns it into exit statu
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -27,6 +29,59 @@ from pydantic import (
 from gcs.control import CONTROLLER_KINDS, PAPER_GAIN
 from sim_backend.profiles import PROFILE_NAMES
 
+# ---------------------------------------------------------------------------------------------
+# Limits. A fleet file may come from anywhere: every value that sizes memory or time is bounded,
+# far beyond any real mission, so that a typo or a hostile file is exit status 2 and one message,
+# not a hang, a MemoryError or NaN in the summary. docs/fleet-file.md lists them ("Limits").
+
+MAX_FLEET_FILE_BYTES = 1 << 20  # the fleet file (fleet.yaml is 3 KB); a 50 MB one took 6.3 GB to load
+MAX_YAML_NODES = 1_000_000  # values once YAML aliases are expanded: refuses "billion laughs"
+MAX_YAML_DEPTH = 32  # nesting of mappings and lists (a fleet file nests 4 deep)
+MAX_GEOJSON_BYTES = 16 << 20  # one GeoJSON file (MAX_REGION_VERTICES pretty-printed are ~7 MB)
+MAX_GEOJSON_TOTAL_BYTES = 256 << 20  # all of region.frames' files together (parsing takes ~2 s per 16 MB)
+MAX_REGION_VERTICES = 100_000  # the flood's outline (all of region.frames' together): every tick clips to it
+MAX_FRAME_VERTICES = 10_000  # one outline of region.frames: pairing two outlines costs their product
+MAX_REGION_FRAMES = 1_000  # outlines in region.frames
+MAX_COORDINATE_M = 1e7  # |x| and |y| of a position: 10 000 km from the origin is off the planet's frame
+MAX_SPEED_MS = 100.0  # every speed and velocity component: vehicles, boat, flood vertices, wind
+MAX_ALTITUDE_M = 10_000.0  # flight altitudes, and origin.alt above mean sea level
+MIN_ORIGIN_ALT_M = -1_000.0  # origin.alt: below the lowest land
+MIN_SIGMA_M, MAX_SIGMA_M = 1e-3, 1e6  # density.sigma; at 1e-300 the summary held NaN
+MAX_PERIMETER_PER_SIGMA = 1e5  # the coverage integrals split every edge into sigma-long pieces
+MAX_GAIN_PER_S = 1e4  # controller.k (the paper's is 40)
+MAX_ACCEL_MS2 = 100.0  # controller.accel, 10 g
+MAX_BASIS_FUNCTIONS = 101  # controller.basis.n: 50 harmonics (n = 1e7 took 4 to 6 GB and hung)
+MAX_BASIS_AMPLITUDE = 100.0  # controller.basis.amplitude (the paper's is 1)
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1_000.0  # run.rate_hz: slower, no autopilot holds a setpoint; 1e9 hung
+MAX_DURATION_S = 7 * 24 * 3600.0  # run.duration, a week
+MAX_TICKS = 2_500_000  # run.duration x run.rate_hz: 13.9 h at 50 Hz (the summary keeps ~0.9 KB a tick)
+MAX_UAV_TICKS = 20_000_000  # ticks x UAVs: and ~45 B per UAV a tick, all in memory to the end (~3 GB at most)
+MIN_REDRAW_S = 0.01  # region.redraw_s
+MAX_REGION_DRAWS = 1_000_000  # run.duration / region.redraw_s: all the vertex velocities are drawn up front
+MAX_REGION_DRAWN_VERTICES = 10_000_000  # draws x vertices (32 bytes each; 1e-7 s took 20 GB)
+MAX_SUBSTEPS = 1_000  # mock.substeps per control tick
+MAX_PHYSICS_HZ = 10_000.0  # sim.physics_hz: a Python step per vehicle each 1 / physics_hz
+MAX_TELEMETRY_HZ = 1_000.0  # mavlink.telemetry_hz
+MAX_UAVS = 1_024  # uavs (four MAVLink networks' worth of sysids); also usv.pads, battery.*_airborne
+MAX_SCHEDULE_EVENTS = 10_000  # battery.schedule
+MAX_SEED = 2**63 - 1  # run.seed (non-negative: numpy refuses negative seeds)
+MAX_COMMAND_RETRIES = 10  # mavlink.command_retries: each waits twice as long as the last
+MIN_CAPACITY_WH, MAX_CAPACITY_WH = 0.01, 1e5  # battery.capacity_wh
+MIN_POWER_W, MAX_POWER_W = 1.0, 1e6  # battery.hover_w
+MAX_DRAG = 1.0  # battery.drag, 1 / (m/s)^2 (0.002: +20 % at 10 m/s)
+MIN_CHARGE_S = 1.0  # usv.charge_time_s, usv.swap_time_s
+
+
+def _at_least(low: float, unit: str) -> AfterValidator:
+    """A lower limit with its own message (``gt=0`` keeps pydantic's for zero and below)."""
+
+    def check(value: float) -> float:
+        if value < low:
+            raise ValueError(f"{value:g} {unit} is below the limit of {low:g} {unit}")
+        return value
+
+    return AfterValidator(check)
+
 
 class ConfigError(Exception):
     """A user's mistake in a fleet file or an override: file, key and problem."""
@@ -37,14 +92,22 @@ class ConfigError(Exception):
         super().__init__(f"{where}: {problem}")
 
 
-Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+Point = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
+SpeedComponent = Annotated[float, Field(ge=-MAX_SPEED_MS, le=MAX_SPEED_MS)]
+Velocity = Annotated[list[SpeedComponent], Field(min_length=2, max_length=2)]
+Speed = Annotated[PositiveFloat, Field(le=MAX_SPEED_MS)]
+Altitude = Annotated[PositiveFloat, Field(le=MAX_ALTITUDE_M)]
+Sigma = Annotated[PositiveFloat, Field(le=MAX_SIGMA_M), _at_least(MIN_SIGMA_M, "m")]
+ChargeTime = Annotated[PositiveFloat, _at_least(MIN_CHARGE_S, "s")]
 VehicleKind = Literal[PROFILE_NAMES]  # type: ignore[valid-type]
 ModelKind = Literal[("auto", *PROFILE_NAMES)]  # type: ignore[valid-type]
 AUTOPILOT_PROFILE = {"ardupilot": "arducopter", "px4": "px4"}  # what model_based assumes of a real one
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan: NaN or inf anywhere (list items too) is refused; NaN vertices crashed GEOS.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RegionFrame(Strict):
@@ -60,14 +123,38 @@ class RegionConfig(Strict):
     frames: list[RegionFrame] | None = Field(
         default=None, description="timed GeoJSON outlines, interpolated in time as the flood's motion"
     )
-    vertex_speed: Point = Field(default=[0.0, 1.5], description="[min, max] m/s of each vertex's x and y speed")
-    redraw_s: PositiveFloat = Field(default=5.0, description="how long each drawn vertex velocity lasts, s")
+    vertex_speed: Velocity = Field(default=[0.0, 1.5], description="[min, max] m/s of each vertex's x and y speed")
+    redraw_s: Annotated[PositiveFloat, _at_least(MIN_REDRAW_S, "s")] = Field(
+        default=5.0, description="how long each drawn vertex velocity lasts, s"
+    )
 
     @field_validator("polygon")
     @classmethod
-    def _at_least_three(cls, v: list[list[float]] | None) -> list[list[float]] | None:
-        if v is not None and len(v) < 3:
+    def _simple_polygon(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is None:
+            return v
+        if len(v) < 3:
             raise ValueError(f"a polygon needs at least 3 vertices, got {len(v)}")
+        if len(v) > MAX_REGION_VERTICES:
+            raise ValueError(f"{len(v)} vertices is more than the limit of {MAX_REGION_VERTICES}")
+        import shapely  # here, not above: `gcs --version` and `gcs inspect` import this module too
+
+        polygon = shapely.Polygon(v)
+        reason = shapely.is_valid_reason(polygon)  # "Valid Geometry", or e.g. "Self-intersection[x y]"
+        area = polygon.area if reason == "Valid Geometry" else shapely.make_valid(polygon).area
+        if not area > 1e-9 * polygon.length**2:  # what is left is a line or a point
+            raise ValueError("the polygon encloses no area (its vertices are identical or collinear)")
+        if reason != "Valid Geometry":  # at t = 0: a mistake (later, the flood's motion is repaired)
+            what, _, at = reason.partition("[")
+            where = f" at ({', '.join(at.rstrip(']').split())})" if at else ""
+            raise ValueError(f"the polygon's edges cross or touch{where} ({what}): give its vertices in order")
+        return v
+
+    @field_validator("frames")
+    @classmethod
+    def _few_frames(cls, v: list[RegionFrame] | None) -> list[RegionFrame] | None:
+        if v is not None and len(v) > MAX_REGION_FRAMES:
+            raise ValueError(f"{len(v)} outlines is more than the limit of {MAX_REGION_FRAMES}")
         return v
 
     @model_validator(mode="after")
@@ -91,25 +178,29 @@ class RegionConfig(Strict):
 
 
 class DensityConfig(Strict):
-    sigma: Annotated[list[PositiveFloat], Field(min_length=2, max_length=2)] = Field(
+    sigma: Annotated[list[Sigma], Field(min_length=2, max_length=2)] = Field(
         default=[30.0, 30.0], description="[sigma_x, sigma_y] m of the Gaussian centred on the USV"
     )
 
 
 class UsvConfig(Strict):
     start: Point = Field(default=[0.0, 0.0], description="mock USV start [x, y] m")
-    velocity: Point = Field(default=[0.0, 0.0], description="mock USV constant velocity [vx, vy] m/s")
+    velocity: Velocity = Field(default=[0.0, 0.0], description="mock USV constant velocity [vx, vy] m/s")
     endpoint: str | None = Field(default=None, description="MAVLink boat: its telemetry is the density's centre")
     sysid: int = Field(default=250, ge=1, le=255, description="the boat's MAVLink system id")
-    pads: PositiveInt = Field(default=2, description="landing pads, each charging one UAV")
-    charge_time_s: PositiveFloat = Field(default=300.0, description="a charge from empty to full on a pad, s")
-    swap_time_s: PositiveFloat | None = Field(default=None, description="a battery swap instead: full after this, s")
+    pads: PositiveInt = Field(default=2, le=MAX_UAVS, description="landing pads, each charging one UAV")
+    charge_time_s: ChargeTime = Field(default=300.0, description="a charge from empty to full on a pad, s")
+    swap_time_s: ChargeTime | None = Field(default=None, description="a battery swap instead: full after this, s")
 
 
 class BasisConfig(Strict):
-    n: PositiveInt = Field(default=5, description="number of Fourier functions (1, cos wt, sin wt, ...)")
+    n: PositiveInt = Field(
+        default=5, le=MAX_BASIS_FUNCTIONS, description="number of Fourier functions (1, cos wt, sin wt, ...)"
+    )
     period: PositiveFloat = Field(default=2.0, description="period of the base frequency, s")
-    amplitude: PositiveFloat = Field(default=1.0, description="scale of every basis function (the paper: 1)")
+    amplitude: PositiveFloat = Field(
+        default=1.0, le=MAX_BASIS_AMPLITUDE, description="scale of every basis function (the paper: 1)"
+    )
 
 
 class ControllerConfig(Strict):
@@ -117,7 +208,7 @@ class ControllerConfig(Strict):
         default="fatii",
         description="fatii (eq. 11), proportional (u = -k e), tvd (TVD-C), fatii_ff, model_based (real autopilots)",
     )
-    k: PositiveFloat | None = Field(
+    k: Annotated[PositiveFloat, Field(le=MAX_GAIN_PER_S)] | None = Field(
         default=None, description="the gain k, 1/s; default 40 (the paper's), for model_based each vehicle model's"
     )
     mass_gain: bool = Field(default=True, description="use k_i = k + m_i / 4 (Theorem 1) rather than k")
@@ -126,7 +217,7 @@ class ControllerConfig(Strict):
         default="auto",
         description="model_based: the vehicle model; auto: the UAV's profile, or over MAVLink if none its autopilot's",
     )
-    accel: PositiveFloat | None = Field(
+    accel: Annotated[PositiveFloat, Field(le=MAX_ACCEL_MS2)] | None = Field(
         default=None, description="model_based: the command's acceleration limit, m/s^2; default 0.7 x the vehicle's"
     )
     memory_s: PositiveFloat | None = Field(
@@ -148,7 +239,7 @@ class ControllerConfig(Strict):
 
 
 class DisturbanceConfig(Strict):
-    amplitude: NonNegativeFloat = Field(default=0.0, description="A of xi = A [cos wt, sin wt], m/s")
+    amplitude: NonNegativeFloat = Field(default=0.0, le=MAX_SPEED_MS, description="A of xi = A [cos wt, sin wt], m/s")
     omega: float = Field(default=math.pi, description="w of xi, rad/s")
 
 
@@ -156,6 +247,17 @@ class ScheduledEvent(Strict):
     at: NonNegativeFloat = Field(description="time of the event, s")
     leave: PositiveInt | list[str] | None = Field(default=None, description="how many (or which) UAVs leave")
     return_: PositiveInt | None = Field(default=None, alias="return", description="how many UAVs are launched again")
+
+    @field_validator("leave")
+    @classmethod
+    def _distinct(cls, v: int | list[str] | None) -> int | list[str] | None:
+        if isinstance(v, list):
+            if not v:
+                raise ValueError("an empty list names no UAV")
+            twice = [u for u, n in Counter(v).items() if n > 1]
+            if twice:
+                raise ValueError(f"UAV {twice[0]!r} is named more than once")
+        return v
 
     @model_validator(mode="after")
     def _one_action(self) -> ScheduledEvent:
@@ -168,34 +270,45 @@ class BatteryConfig(Strict):
     policy: Literal["schedule", "soc", "naive"] = Field(
         default="schedule", description="schedule: the scripted events; soc: by energy; naive: at a fixed charge"
     )
-    schedule: list[ScheduledEvent] = Field(default_factory=list)
-    capacity_wh: PositiveFloat = Field(default=60.0, description="energy of a full battery, Wh")
-    hover_w: PositiveFloat = Field(default=360.0, description="power hovering, W (endurance = capacity / hover)")
-    drag: NonNegativeFloat = Field(default=0.002, description="power grows by hover_w * drag * speed^2")
+    schedule: list[ScheduledEvent] = Field(default_factory=list, max_length=MAX_SCHEDULE_EVENTS)
+    capacity_wh: Annotated[PositiveFloat, Field(le=MAX_CAPACITY_WH), _at_least(MIN_CAPACITY_WH, "Wh")] = Field(
+        default=60.0, description="energy of a full battery, Wh"
+    )
+    hover_w: Annotated[PositiveFloat, Field(le=MAX_POWER_W), _at_least(MIN_POWER_W, "W")] = Field(
+        default=360.0, description="power hovering, W (endurance = capacity / hover)"
+    )
+    drag: NonNegativeFloat = Field(default=0.002, le=MAX_DRAG, description="power grows by hover_w * drag * speed^2")
     reserve: float = Field(default=0.2, ge=0, lt=1, description="state of charge a UAV lands with")
     margin: float = Field(default=0.05, ge=0, lt=1, description="added to every energy estimate, of the capacity")
-    min_airborne: int = Field(default=1, ge=0, description="soc: covering UAVs never fewer than this, while feasible")
+    min_airborne: int = Field(
+        default=1, ge=0, le=MAX_UAVS, description="soc: covering UAVs never fewer than this, while feasible"
+    )
     early_soc: float = Field(default=0.6, ge=0, le=1, description="soc: below this a UAV may go early to an idle pad")
     target_airborne: int | None = Field(
-        default=None, ge=1, description="soc: launch charged UAVs while fewer cover; default: what the pads sustain"
+        default=None,
+        ge=1,
+        le=MAX_UAVS,
+        description="soc: launch charged UAVs while fewer cover; default: what the pads sustain",
     )
     naive_threshold: float = Field(default=0.3, ge=0, le=1, description="naive: leave at this state of charge")
     start_soc: float = Field(default=1.0, gt=0, le=1, description="mock: state of charge at the start")
 
 
 class TransitConfig(Strict):
-    speed: PositiveFloat = Field(default=10.0, description="speed of a UAV flying to the USV, m/s")
+    speed: Speed = Field(default=10.0, description="speed of a UAV flying to the USV, m/s")
     land_radius: PositiveFloat = Field(default=1.0, description="horizontal distance to the USV to start landing, m")
-    descent_rate: PositiveFloat = Field(default=1.5, description="descent onto the USV under gcs's control, m/s")
+    descent_rate: Speed = Field(default=1.5, description="descent onto the USV under gcs's control, m/s")
     landing_timeout_s: PositiveFloat = Field(
         default=120.0, description="a landing not done this long after it began: an event, the UAV unavailable"
     )
 
 
 class RunConfig(Strict):
-    duration: PositiveFloat = Field(default=100.0, description="simulated or flown seconds")
-    rate_hz: PositiveFloat = Field(default=50.0, description="control rate, Hz")
-    seed: int = Field(default=0, description="seed of every random draw (region motion)")
+    duration: PositiveFloat = Field(default=100.0, le=MAX_DURATION_S, description="simulated or flown seconds")
+    rate_hz: Annotated[PositiveFloat, Field(le=MAX_RATE_HZ), _at_least(MIN_RATE_HZ, "Hz")] = Field(
+        default=50.0, description="control rate, Hz"
+    )
+    seed: int = Field(default=0, ge=0, le=MAX_SEED, description="seed of every random draw (region motion)")
     settle_s: NonNegativeFloat = Field(default=5.0, description="seconds left out of 'settled' after each change")
     arrival_m: PositiveFloat = Field(
         default=5.0, description="a UAV's errors count as settled once it has first come this close to its centroid"
@@ -204,7 +317,7 @@ class RunConfig(Strict):
 
 class MockConfig(Strict):
     substeps: PositiveInt = Field(
-        default=10, description="midpoint steps per control tick for the wind of ideal vehicles"
+        default=10, le=MAX_SUBSTEPS, description="midpoint steps per control tick for the wind of ideal vehicles"
     )
 
     @model_validator(mode="before")
@@ -222,14 +335,20 @@ class OriginConfig(Strict):
 
     lat: float = Field(default=-35.363261, ge=-90, le=90, description="latitude, degrees")
     lon: float = Field(default=149.165230, ge=-180, le=180, description="longitude, degrees")
-    alt: float = Field(default=584.0, description="altitude above mean sea level, m")
+    alt: float = Field(
+        default=584.0, ge=MIN_ORIGIN_ALT_M, le=MAX_ALTITUDE_M, description="altitude above mean sea level, m"
+    )
 
 
 class MavlinkConfig(Strict):
-    telemetry_hz: PositiveFloat = Field(default=20.0, description="GLOBAL_POSITION_INT rate asked of each vehicle, Hz")
+    telemetry_hz: PositiveFloat = Field(
+        default=20.0, le=MAX_TELEMETRY_HZ, description="GLOBAL_POSITION_INT rate asked of each vehicle, Hz"
+    )
     link_timeout_s: PositiveFloat = Field(default=3.0, description="silent this long: the UAV is lost")
     command_timeout_s: PositiveFloat = Field(default=1.0, description="wait for a COMMAND_ACK, then resend")
-    command_retries: int = Field(default=3, ge=0, description="resends of an unacknowledged command")
+    command_retries: int = Field(
+        default=3, ge=0, le=MAX_COMMAND_RETRIES, description="resends of an unacknowledged command"
+    )
     ready_timeout_s: PositiveFloat = Field(default=180.0, description="give up if the fleet is not airborne by then")
     stream_before_offboard_s: NonNegativeFloat = Field(
         default=1.0, description="PX4: stream setpoints this long before asking for OFFBOARD"
@@ -255,25 +374,25 @@ class SimConfig(Strict):
         default="ideal",
         description="vehicle profile: ideal (p' = u), arducopter (fitted to SITL), px4 (PX4 defaults, not measured)",
     )
-    max_speed: PositiveFloat | None = Field(
+    max_speed: Speed | None = Field(
         default=None, description="the vehicles' own speed limit, m/s; default: the profile's"
     )
     physics_hz: PositiveFloat = Field(
-        default=100.0, description="integration rate of vehicles with a profile's dynamics"
+        default=100.0, le=MAX_PHYSICS_HZ, description="integration rate of vehicles with a profile's dynamics"
     )
     heartbeat_after_s: NonNegativeFloat = Field(default=1.0, description="silence after start")
     arming_after_s: NonNegativeFloat = Field(default=20.0, description="arming refused before this")
     gps_after_s: NonNegativeFloat = Field(default=39.0, description="no position (and no GUIDED) before this")
     fast: bool = Field(default=False, description="shorten the three waits above to a second, for tests")
-    climb_rate: PositiveFloat | None = Field(default=None, description="take-off climb, m/s; default: the profile's")
-    descent_rate: PositiveFloat | None = Field(default=None, description="LAND descent, m/s; default: the profile's")
+    climb_rate: Speed | None = Field(default=None, description="take-off climb, m/s; default: the profile's")
+    descent_rate: Speed | None = Field(default=None, description="LAND descent, m/s; default: the profile's")
     guided_timeout_s: PositiveFloat = Field(default=3.0, description="ArduPilot: no setpoint this long, then brake")
     offboard_loss_s: PositiveFloat = Field(default=1.0, description="PX4: no setpoint this long, then failsafe to Hold")
 
 
 class UavDefaults(Strict):
-    altitude: PositiveFloat | None = Field(default=None, description="flight altitude, m; default 10 + 3 * index")
-    max_speed: PositiveFloat = Field(default=15.0, description="command speed cap, m/s")
+    altitude: Altitude | None = Field(default=None, description="flight altitude, m; default 10 + 3 * index")
+    max_speed: Speed = Field(default=15.0, description="command speed cap, m/s")
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
 
 
@@ -283,8 +402,8 @@ class UavConfig(Strict):
     endpoint: str | None = Field(default=None, description="MAVLink connection string (udpin:, udpout:, tcp:)")
     sysid: int | None = Field(default=None, ge=1, le=254, description="MAVLink system id; default: row + 1")
     autopilot: Literal["ardupilot", "px4"] | None = None
-    altitude: PositiveFloat | None = None
-    max_speed: PositiveFloat | None = None
+    altitude: Altitude | None = None
+    max_speed: Speed | None = None
     vehicle: VehicleKind | None = Field(default=None, description="this UAV's vehicle profile; default: sim.vehicle")
     soc: float | None = Field(default=None, gt=0, le=1, description="mock: state of charge at the start")
 
@@ -303,7 +422,7 @@ class FleetConfig(Strict):
     origin: OriginConfig = OriginConfig()
     mavlink: MavlinkConfig = MavlinkConfig()
     sim: SimConfig = SimConfig()
-    uavs: list[UavConfig] = Field(min_length=1)
+    uavs: list[UavConfig] = Field(min_length=1, max_length=MAX_UAVS)
 
     @field_validator("uavs")
     @classmethod
@@ -336,6 +455,51 @@ class FleetConfig(Strict):
                 )
             if away < 0:
                 raise ValueError(f"battery.schedule: event at t={event.at} returns more UAVs than have left")
+        return self
+
+    @model_validator(mode="after")
+    def _one_vehicle_per_sysid(self) -> FleetConfig:
+        """Over MAVLink a sysid names one vehicle on its endpoint: two would answer as one."""
+        seen: dict[tuple[str, int], str] = {}
+        for index, uav in enumerate(self.uavs):
+            if not uav.endpoint:
+                continue
+            link = (uav.endpoint, self.uav_sysid(index))
+            if link in seen:
+                raise ValueError(
+                    f"uavs.{index}.sysid: {uav.id!r} and {seen[link]!r} share endpoint {link[0]} and sysid {link[1]}"
+                )
+            seen[link] = uav.id
+        boat = (self.usv.endpoint or "", self.usv.sysid)
+        if boat in seen:
+            raise ValueError(f"usv.sysid: the USV and UAV {seen[boat]!r} share endpoint {boat[0]} and sysid {boat[1]}")
+        return self
+
+    @model_validator(mode="after")
+    def _sized_for_the_run(self) -> FleetConfig:
+        """The limits that relate two keys (module LIMITS)."""
+        found = run_length_problem(self, self.run.duration)
+        if found is not None:
+            raise ValueError(f"{found[0]}: {found[1]}")
+        dt = 1.0 / self.run.rate_hz
+        basis = self.controller.basis
+        if basis.period < 2.0 * dt:  # not even its base frequency can be sampled at the control rate
+            raise ValueError(
+                f"controller.basis.period: {basis.period:g} s is shorter than two control ticks"
+                f" ({2.0 * dt:g} s at run.rate_hz {self.run.rate_hz:g})"
+            )
+        memory = self.controller.memory_s
+        if memory is not None and memory < dt:  # the estimate would forget each sample within its tick
+            raise ValueError(
+                f"controller.memory_s: {memory:g} s is shorter than a control tick ({dt:g} s at run.rate_hz"
+                f" {self.run.rate_hz:g})"
+            )
+        if self.region.polygon is not None:
+            import shapely
+
+            found = sigma_problem(self, shapely.Polygon(self.region.polygon).length)
+            if found is not None:
+                raise ValueError(f"density.sigma: {found}")
         return self
 
     def uav_altitude(self, index: int) -> float:
@@ -375,6 +539,60 @@ class FleetConfig(Strict):
         return uav.max_speed if uav.max_speed is not None else self.uav_defaults.max_speed
 
 
+def run_length_problem(config: FleetConfig, duration: float) -> tuple[str, str] | None:
+    """(key, problem) if flying ``config`` for ``duration`` s (run.duration or ``--duration``)
+    would exceed a limit on the run's length, else None: its buffers grow with it."""
+    if not duration <= MAX_DURATION_S:
+        return "run.duration", f"{duration:g} s is more than the limit of {MAX_DURATION_S:g} s (7 days)"
+    rate = config.run.rate_hz
+    ticks = max(1, round(duration * rate))  # as the runner counts them
+    if ticks > MAX_TICKS:
+        return "run.duration", (
+            f"{duration:g} s at run.rate_hz {rate:g} is {ticks:,} control ticks, more than the limit of {MAX_TICKS:,}"
+        )
+    samples = ticks * len(config.uavs)
+    if samples > MAX_UAV_TICKS:
+        return "run.duration", (
+            f"{ticks:,} ticks of {len(config.uavs)} UAVs are {samples:,} samples kept for the summary,"
+            f" more than the limit of {MAX_UAV_TICKS:,}"
+        )
+    region = config.region
+    if region.polygon is not None:  # MovingPolygon draws every vertex velocity up front
+        draws = math.ceil((duration + region.redraw_s) / region.redraw_s) + 1
+        if draws > MAX_REGION_DRAWS:
+            return "region.redraw_s", (
+                f"{region.redraw_s:g} s over {duration:g} s is {draws:,} velocity draws, more than the limit of"
+                f" {MAX_REGION_DRAWS:,}"
+            )
+        drawn = draws * len(region.polygon)
+        if drawn > MAX_REGION_DRAWN_VERTICES:
+            return "region.redraw_s", (
+                f"{draws:,} velocity draws of {len(region.polygon):,} vertices are {drawn:,}, more than the limit"
+                f" of {MAX_REGION_DRAWN_VERTICES:,}"
+            )
+    return None
+
+
+def sigma_problem(config: FleetConfig, perimeter: float) -> str | None:
+    """What is wrong with density.sigma for a region of this perimeter (m), or None: the coverage
+    integrals cut every edge into sigma-long pieces, each tick (sigma 1e-5 m asked for 24 GB)."""
+    sigma = min(config.density.sigma)
+    if perimeter / sigma > MAX_PERIMETER_PER_SIGMA:
+        return (
+            f"{sigma:g} m is too small for a region of perimeter {perimeter:.6g} m: perimeter / sigma"
+            f" {perimeter / sigma:.3g} is more than the limit of {MAX_PERIMETER_PER_SIGMA:g}"
+            f" (sigma >= {perimeter / MAX_PERIMETER_PER_SIGMA:.3g} m)"
+        )
+    return None
+
+
+def check_run_length(config: FleetConfig, duration: float, source: str) -> None:
+    """``ConfigError`` if ``config`` cannot be flown for ``duration`` s (``gcs run --duration``)."""
+    found = run_length_problem(config, duration)
+    if found is not None:
+        raise ConfigError(source, *found)
+
+
 # ---------------------------------------------------------------------------------------------
 # Loading and overrides
 
@@ -385,22 +603,65 @@ def _read_yaml(path: Path) -> Any:
         raise ConfigError(source, None, "no such file")
     if path.is_dir():
         raise ConfigError(source, None, "is a directory, not a fleet file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+    try:  # at most one byte past the limit, whatever it is (a pipe, /dev/zero)
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_FLEET_FILE_BYTES + 1)
+    except OSError as exc:
         raise ConfigError(source, None, f"cannot be read: {exc}") from None
+    if len(raw) > MAX_FLEET_FILE_BYTES:
+        raise ConfigError(source, None, f"larger than the limit of {MAX_FLEET_FILE_BYTES >> 20} MiB for a fleet file")
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(source, None, f"YAML syntax error at {where}{problem}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(source, None, f"cannot be read: {exc}") from None
+    data = _parse_yaml(text, source, None)
     if data is None:
         raise ConfigError(source, None, "the file is empty")
     if not isinstance(data, dict):
         raise ConfigError(source, None, f"a fleet file is a mapping of keys, got a {type(data).__name__}")
+    _check_size(data, source, None, 0)
     return data
+
+
+def _parse_yaml(text: str, source: str, key: str | None) -> Any:
+    """yaml.safe_load, every failure a ``ConfigError``; ``key``: the override's, if it is one."""
+    value = "the value is not valid YAML: " if key is not None else "not valid YAML: "
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        if key is not None:  # an override's value: one line, no position to give
+            raise ConfigError(source, key, f"{value}{getattr(exc, 'problem', exc)}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(source, None, f"YAML syntax error at {where}{problem}") from None
+    except RecursionError:
+        raise ConfigError(source, key, f"{value}nested too deep (the limit is {MAX_YAML_DEPTH} levels)") from None
+    except (ValueError, OverflowError) as exc:  # a date like 2024-13-45, an integer of 5000 digits
+        raise ConfigError(source, key, f"{value}a value that cannot be converted: {str(exc).split(';')[0]}") from None
+
+
+def _check_size(data: Any, source: str, key: str | None, depth: int) -> None:
+    """Refuse data that would take pydantic unbounded time: counted as if every YAML alias
+    were a copy (safe_load shares them, validation would not), so a "billion laughs" or a
+    structure that contains itself stops here, after MAX_YAML_NODES values at most."""
+    stack = [(data, depth)]
+    count = 0
+    while stack:
+        node, level = stack.pop()
+        count += 1
+        if count > MAX_YAML_NODES:
+            raise ConfigError(
+                source, key, f"more values than the limit of {MAX_YAML_NODES:,} once its YAML aliases are expanded"
+            )
+        if isinstance(node, dict | list) and level >= MAX_YAML_DEPTH:
+            raise ConfigError(
+                source, key, f"mappings and lists nested deeper than the limit of {MAX_YAML_DEPTH} levels"
+            )
+        if isinstance(node, dict):
+            stack.extend((v, level + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, level + 1) for v in node)
 
 
 def _parse_override(text: str) -> tuple[str, Any]:
@@ -408,10 +669,16 @@ def _parse_override(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not sep or not key:
         raise ConfigError("--set", text, "expected KEY=VALUE, e.g. --set controller.k=10")
-    try:
-        return key, yaml.safe_load(value)
-    except yaml.YAMLError as exc:
-        raise ConfigError("--set", key, f"the value is not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    parsed = _parse_yaml(value, "--set", key)
+    _check_size(parsed, "--set", key, key.count(".") + 1)
+    return key, parsed
+
+
+def _list_index(part: str, items: list[Any]) -> int | None:
+    """The list item a key part names (plain decimal digits, in range), or None."""
+    if not (part.isascii() and part.isdigit()) or len(part) > 9 or int(part) >= len(items):
+        return None
+    return int(part)
 
 
 def apply_override(data: dict[str, Any], key: str, value: Any, source: str) -> None:
@@ -421,9 +688,10 @@ def apply_override(data: dict[str, Any], key: str, value: Any, source: str) -> N
     for depth, part in enumerate(parts[:-1]):
         here = ".".join(parts[: depth + 1])
         if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
+            index = _list_index(part, node)
+            if index is None:
                 raise ConfigError(source, key, f"{here}: no list item {part}")
-            node = node[int(part)]
+            node = node[index]
         else:
             if node.get(part) is None:
                 node[part] = {}
@@ -432,9 +700,10 @@ def apply_override(data: dict[str, Any], key: str, value: Any, source: str) -> N
             raise ConfigError(source, key, f"{here} is a value, not a section")
     last = parts[-1]
     if isinstance(node, list):
-        if not last.isdigit() or int(last) >= len(node):
+        index = _list_index(last, node)
+        if index is None:
             raise ConfigError(source, key, f"no list item {last}")
-        node[int(last)] = value
+        node[index] = value
     else:
         node[last] = value
 
@@ -443,8 +712,12 @@ def _dotted(loc: Sequence[Any]) -> str:
     return ".".join(str(p) for p in loc if not (isinstance(p, str) and p.startswith("function-")))
 
 
+# What pydantic puts in an error's location to say which alternative of a union failed.
+_UNION_TAGS = ("int", "float", "list[str]", "constrained-int", "constrained-float", "list[constrained-str]")
+
+
 def _explain(error: dict[str, Any]) -> tuple[str, str]:
-    loc = [p for p in error.get("loc", ()) if p not in ("int", "list[str]", "constrained-int", "list[constrained-str]")]
+    loc = [p for p in error.get("loc", ()) if p not in _UNION_TAGS]
     key = _dotted(loc)
     kind = error.get("type", "")
     given = error.get("input")
@@ -462,6 +735,14 @@ def _explain(error: dict[str, Any]) -> tuple[str, str]:
     return key, msg
 
 
+def _blame(source: str, key: str, overrides: Sequence[str]) -> str:
+    """The source, naming the ``--set`` that put the bad value at ``key`` if one did."""
+    for override in overrides:
+        if key == override or key.startswith(override + ".") or override.startswith(key + "."):
+            return f"{source} (--set {override})"
+    return source
+
+
 def validate(data: dict[str, Any], source: str, overrides: Sequence[str] = ()) -> FleetConfig:
     try:
         return FleetConfig.model_validate(data)
@@ -471,11 +752,7 @@ def validate(data: dict[str, Any], source: str, overrides: Sequence[str] = ()) -
         # report one error per alternative; the first alternative's message is the clearest.
         errors.sort(key=lambda err: err.get("type") != "extra_forbidden")
         key, problem = _explain(errors[0])
-        for override in overrides:  # name the --set that put the bad value there
-            if key == override or key.startswith(override + ".") or override.startswith(key + "."):
-                source = f"{source} (--set {override})"
-                break
-        raise ConfigError(source, key or None, problem) from None
+        raise ConfigError(_blame(source, key, overrides), key or None, problem) from None
 
 
 def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
@@ -492,8 +769,32 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
     if config.region.polygon is None:  # GeoJSON outlines: read and checked now, not mid-run
         from gcs.regions import build_region
 
-        build_region(config, config.run.duration, str(path))
+        source = _blame(str(path), "region.geojson" if config.region.geojson else "region.frames", keys)
+        _check_region_files(config, source)
+        motion = build_region(config, config.run.duration, source)
+        times = [0.0] + [frame.t for frame in config.region.frames or []]
+        problem = sigma_problem(config, max(motion.polygon_at(t)[0].length for t in times))
+        if problem is not None:
+            raise ConfigError(_blame(str(path), "density.sigma", keys), "density.sigma", problem)
     return config
+
+
+def _check_region_files(config: FleetConfig, source: str) -> None:
+    """region.frames' files together within MAX_GEOJSON_TOTAL_BYTES (each file's own limit, and
+    what is not a regular file, are for the reader: gcs.coverage.geojson)."""
+    total = 0
+    for frame in config.region.frames or []:
+        try:
+            total += Path(frame.geojson).stat().st_size  # a device's is 0: the reader refuses it
+        except (OSError, ValueError):  # missing, or a NUL in the path: reported by the reader
+            continue
+    if total > MAX_GEOJSON_TOTAL_BYTES:
+        raise ConfigError(
+            source,
+            "region.frames",
+            f"the outlines' files are {total / 2**20:.0f} MiB together, more than the limit of"
+            f" {MAX_GEOJSON_TOTAL_BYTES >> 20} MiB",
+        )
 
 
 def _resolve_region_files(data: dict[str, Any], base: Path) -> None:

@@ -16,6 +16,8 @@ Outlines with holes are not interpolated (a hole has no partner to move to): giv
 from __future__ import annotations
 
 import json
+import os
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +27,7 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
+from gcs.config import MAX_FRAME_VERTICES, MAX_GEOJSON_BYTES, MAX_REGION_VERTICES
 from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
 from gcs.coverage.region import repair
 from gcs.geodesy import LocalFrame
@@ -50,16 +53,24 @@ def _polygons_of(obj: Any) -> list[dict[str, Any]]:
     return []  # points, lines: not part of a flood's area
 
 
-def geojson_to_enu(obj: Any, frame: LocalFrame) -> BaseGeometry:
-    """The (multi)polygon of a GeoJSON object in ENU metres around ``frame``'s origin."""
+def geojson_to_enu(obj: Any, frame: LocalFrame, max_vertices: int = MAX_REGION_VERTICES) -> BaseGeometry:
+    """The (multi)polygon of a GeoJSON object in ENU metres around ``frame``'s origin; at most
+    ``max_vertices`` positions in all its rings (every control tick clips to them)."""
     geometries = _polygons_of(obj)
     if not geometries:
         raise GeoJsonError("no Polygon or MultiPolygon in it")
+    count = 0
 
     def ring(coords: Sequence[Sequence[float]]) -> NDArray[np.float64]:
+        nonlocal count
+        count += len(coords)
+        if count > max_vertices:
+            raise GeoJsonError(f"more positions in its rings than the limit of {max_vertices}")
         lonlat = np.asarray([c[:2] for c in coords], dtype=float)
         if lonlat.ndim != 2 or lonlat.shape[0] < 4:
             raise GeoJsonError("a linear ring needs at least 4 positions")
+        if not np.isfinite(lonlat).all():  # NaN and Infinity are valid to Python's json
+            raise GeoJsonError("positions must be finite numbers")
         if np.any(np.abs(lonlat[:, 1]) > 90) or np.any(np.abs(lonlat[:, 0]) > 180):
             raise GeoJsonError("positions must be [longitude, latitude] in degrees")
         east, north, _ = frame.to_enu(lonlat[:, 1], lonlat[:, 0], np.full(lonlat.shape[0], frame.alt))
@@ -70,8 +81,11 @@ def geojson_to_enu(obj: Any, frame: LocalFrame) -> BaseGeometry:
         for geometry in geometries:
             rings = [geometry["coordinates"]] if geometry["type"] == "Polygon" else geometry["coordinates"]
             for poly in rings:
-                polygons.append(shapely.Polygon(ring(poly[0]), [ring(hole) for hole in poly[1:]]))
-    except (KeyError, TypeError, IndexError) as err:
+                # each part made valid first: GEOS's union throws on a self-intersecting one
+                polygons.append(repair(shapely.Polygon(ring(poly[0]), [ring(hole) for hole in poly[1:]]))[0])
+    except GeoJsonError:
+        raise
+    except (KeyError, TypeError, IndexError, ValueError) as err:  # ValueError: ragged or non-numeric positions
         raise GeoJsonError(f"malformed coordinates ({err})") from None
     region, _ = repair(shapely.union_all(polygons) if len(polygons) > 1 else polygons[0])
     if region.is_empty or region.area <= 0:
@@ -104,14 +118,41 @@ def enu_to_geojson(geometry: BaseGeometry, frame: LocalFrame, properties: dict[s
     return {"type": "Feature", "properties": properties or {}, "geometry": body}
 
 
-def load_geojson(path: str | Path, frame: LocalFrame) -> BaseGeometry:
+def read_limited(path: str | Path, max_bytes: int = MAX_GEOJSON_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (reading at most one more): a
+    device or a pipe (/dev/zero took 15 GB) or a huge file is a ``GeoJsonError``."""
     try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise GeoJsonError(f"cannot be read: {err.strerror or err}") from None
-    except json.JSONDecodeError as err:
-        raise GeoJsonError(f"not JSON: {err}") from None
-    return geojson_to_enu(obj, frame)
+        # O_NONBLOCK: a FIFO opens at once (to be refused) instead of waiting for a writer.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except (OSError, ValueError) as err:  # ValueError: a NUL in the path
+        raise GeoJsonError(f"cannot be read: {getattr(err, 'strerror', None) or err}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        what = "is a directory" if stat.S_ISDIR(mode) else "not a regular file (a device, a pipe or a socket)"
+        raise GeoJsonError(f"cannot be read: {what}")
+    with os.fdopen(fd, "rb") as stream:
+        try:
+            data = stream.read(max_bytes + 1)
+        except OSError as err:
+            raise GeoJsonError(f"cannot be read: {err.strerror or err}") from None
+    if len(data) > max_bytes:
+        raise GeoJsonError(f"larger than the limit of {max_bytes >> 20} MiB for a GeoJSON file")
+    return data
+
+
+def load_geojson(path: str | Path, frame: LocalFrame) -> BaseGeometry:
+    data = read_limited(path)
+    try:
+        obj = json.loads(data)
+    except RecursionError:
+        raise GeoJsonError("not JSON this program can read: nested too deep") from None
+    except ValueError as err:  # JSONDecodeError, not UTF-8, an integer of 5000 digits
+        raise GeoJsonError(f"not JSON: {str(err).split(';')[0]}") from None
+    try:
+        return geojson_to_enu(obj, frame)
+    except RecursionError:  # collections in collections, hundreds deep
+        raise GeoJsonError("GeometryCollections or Features nested too deep") from None
 
 
 class StaticRegion:
@@ -174,6 +215,14 @@ class FramedRegion:
         if np.any(np.diff(self.times) <= 0):
             raise GeoJsonError("frames need distinct times")
         rings = [_exterior(outlines[i], f"frame at t = {self.times[k]:g}") for k, i in enumerate(order)]
+        for k, ring in enumerate(rings):  # match_outlines costs the product of two outlines' sizes
+            if ring.shape[0] > MAX_FRAME_VERTICES:
+                raise GeoJsonError(
+                    f"frame at t = {self.times[k]:g}: {ring.shape[0]} vertices, more than the limit of"
+                    f" {MAX_FRAME_VERTICES} for an interpolated outline"
+                )
+        if sum(ring.shape[0] for ring in rings) > MAX_REGION_VERTICES:
+            raise GeoJsonError(f"more vertices in all the outlines than the limit of {MAX_REGION_VERTICES}")
         self.pairs = [match_outlines(rings[k], rings[k + 1]) for k in range(len(rings) - 1)]
         self.first, self.last = rings[0], rings[-1]
 
