@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--fast", action="store_true", help="skip the long waits of a fresh autopilot (EKF, GPS)")
     sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     sim.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    sim.add_argument(
+        "--faults", type=Path, metavar="FILE", help="faults to inject (a sim.faults section of its own; replaces it)"
+    )
 
     inspect = sub.add_parser("inspect", help="metrics of a finished run, from its recording alone")
     inspect.add_argument("rrd", type=Path, help="the run's .rrd recording")
@@ -104,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--workers", type=int, help="runs at once (default: one per core)")
     ctl.add_argument("--plot", type=Path, help="write the figure here (PNG)")
     ctl.add_argument("--json", type=Path, help="write the figures here as JSON")
+    soak = bench_sub.add_parser("soak", help="hours of the endurance watch on the mock, its memory sampled")
+    soak.add_argument("--fleet", type=Path, default=Path("examples/fleet-endurance.yaml"))
+    soak.add_argument("--hours", type=_positive_float, default=2.0, help="hours of mission")
+    soak.add_argument("--every", type=_positive_float, default=300.0, help="RSS sampled every this many s of mission")
+    soak.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    soak.add_argument("--json", type=Path, help="write the samples here as JSON")
     cov = bench_sub.add_parser("coverage", help="the coverage engine's speed and accuracy, n = 8 to 2048")
     cov.add_argument("--n", default="8,32,128,512,2048", help="fleet sizes (comma separated)")
     cov.add_argument("--polygon", help="'square', a file (GeoJSON or a list of [x, y], metres) or an inline list")
@@ -133,13 +142,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         viewer=args.viewer,
         source=str(args.fleet),
     )
-    from gcs.vehicles.mavlink.backend import PreflightError
-
-    try:
-        summary, status = run_fleet(config, options)
-    except PreflightError as exc:
-        print(f"gcs: error: the fleet did not become ready: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+    summary, status = run_fleet(config, options)  # a fleet that never got ready: status 1, said
     print(format_summary(summary), flush=True)
     return status
 
@@ -148,9 +151,14 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     import signal
 
     from gcs.config import load_fleet
+    from sim_backend.faults import load_faults
     from sim_backend.server import serve
 
     config = load_fleet(args.fleet, args.overrides)
+    try:
+        faults = load_faults(args.faults) if args.faults is not None else config.sim.faults
+    except ValueError as exc:
+        raise ConfigError("--faults", None, str(exc)) from None
     stopping = {"now": False}
 
     def stop(signum: int, frame: object) -> None:
@@ -164,7 +172,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             print(f"gcs sim: {line}", flush=True)
 
     try:
-        serve(config, fast=args.fast, stop=lambda: stopping["now"], report=report)
+        serve(config, fast=args.fast, stop=lambda: stopping["now"], report=report, faults=faults)
+    except ValueError as exc:  # faults naming what the fleet file does not have
+        print(f"gcs: error: {args.fleet}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except OSError as exc:
         print(f"gcs: error: {args.fleet}: cannot serve the endpoints: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -242,6 +253,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if not gains or min(gains) <= 0 or (args.workers is not None and args.workers < 1):
             raise ConfigError("bench controller", None, "--gains needs positive numbers, --workers at least 1")
         return bench_controller(args.vehicle, args.workers, args.plot, args.json, tuple(gains))
+    if args.bench == "soak":
+        from gcs.bench_soak import bench_soak
+
+        return bench_soak(args.fleet, args.hours, args.every, args.overrides, args.json)
     if args.bench == "coverage":
         from gcs.bench_coverage import bench_coverage
 

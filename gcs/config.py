@@ -27,6 +27,7 @@ from pydantic import (
 )
 
 from gcs.control import CONTROLLER_KINDS, PAPER_GAIN
+from sim_backend.faults import Faults
 from sim_backend.profiles import PROFILE_NAMES
 
 # ---------------------------------------------------------------------------------------------
@@ -50,6 +51,7 @@ MIN_SIGMA_M, MAX_SIGMA_M = 1e-3, 1e6  # density.sigma; at 1e-300 the summary hel
 MAX_PERIMETER_PER_SIGMA = 1e5  # the coverage integrals split every edge into sigma-long pieces
 MAX_GAIN_PER_S = 1e4  # controller.k (the paper's is 40)
 MAX_ACCEL_MS2 = 100.0  # controller.accel, 10 g
+MAX_LATENCY_S = 5.0  # controller.latency_s: a loop that slow is not flown through a model
 MAX_BASIS_FUNCTIONS = 101  # controller.basis.n: 50 harmonics (n = 1e7 took 4 to 6 GB and hung)
 MAX_BASIS_AMPLITUDE = 100.0  # controller.basis.amplitude (the paper's is 1)
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1_000.0  # run.rate_hz: slower, no autopilot holds a setpoint; 1e9 hung
@@ -218,10 +220,15 @@ class ControllerConfig(Strict):
         description="model_based: the vehicle model; auto: the UAV's profile, or over MAVLink if none its autopilot's",
     )
     accel: Annotated[PositiveFloat, Field(le=MAX_ACCEL_MS2)] | None = Field(
-        default=None, description="model_based: the command's acceleration limit, m/s^2; default 0.7 x the vehicle's"
+        default=None, description="model_based: the command's acceleration limit, m/s^2; default 0.9 x the vehicle's"
     )
     memory_s: PositiveFloat | None = Field(
         default=None, description="model_based: the disturbance estimate's memory, s; default two basis periods"
+    )
+    latency_s: Annotated[float, Field(ge=0.0, le=MAX_LATENCY_S)] = Field(
+        default=0.0,
+        description="model_based: the links' round trip it plans with (setpoint out, position back), s;"
+        " gcs run measures it and says when it is off",
     )
 
     @field_validator("kind")
@@ -388,6 +395,9 @@ class SimConfig(Strict):
     descent_rate: Speed | None = Field(default=None, description="LAND descent, m/s; default: the profile's")
     guided_timeout_s: PositiveFloat = Field(default=3.0, description="ArduPilot: no setpoint this long, then brake")
     offboard_loss_s: PositiveFloat = Field(default=1.0, description="PX4: no setpoint this long, then failsafe to Hold")
+    faults: Faults | None = Field(
+        default=None, description="gcs sim: faults injected on its links and vehicles (docs/reliability.md)"
+    )
 
 
 class UavDefaults(Strict):
@@ -804,7 +814,8 @@ def _resolve_region_files(data: dict[str, Any], base: Path) -> None:
         return
     if isinstance(region.get("geojson"), str):
         region["geojson"] = str(base / Path(region["geojson"]).expanduser())
-    for item in region.get("frames") or []:
+    frames = region.get("frames")
+    for item in frames if isinstance(frames, list) else []:  # anything else: the schema says what is wrong
         if isinstance(item, dict) and isinstance(item.get("geojson"), str):
             item["geojson"] = str(base / Path(item["geojson"]).expanduser())
 

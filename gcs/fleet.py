@@ -154,16 +154,27 @@ class FleetManager:
             self.controller.release(uav)
             self._set_phase(row, DOWN, t)
             events.append(Event(t, uav, "landing_timeout", f"not landed {timeout:.0f} s after it began; unavailable"))
+        # On the ground while the mission had it in the air (restarted, disarmed): it flies no
+        # more, whatever it was doing. One that was covering is ready to be launched again;
+        # one that was on its way home waits where it is, as if charging, for the schedule.
+        grounded = link_ok & (tel.flight == LANDED) & np.isin(self.phase, (COVERING, RETURNING, WAITING))
+        for row in np.flatnonzero(grounded):
+            uav = self.ids[row]
+            was = Phase(int(self.phase[row])).label
+            self.controller.release(uav)
+            self._set_phase(row, READY if self.phase[row] == COVERING else CHARGING, t)
+            events.append(Event(t, uav, "grounded", f"on the ground while {was}; out of the tessellation"))
         gap = positions - usv
         near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
         for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
             self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
+        # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out.
         statuses = [
             UavStatus(uav, phase, position, since, soc, altitude)
             for uav, phase, position, since, soc, altitude in zip(
                 self.ids,
-                self.phase.tolist(),
+                np.where(link_ok, self.phase, DOWN).tolist(),
                 positions,
                 self.since.tolist(),
                 tel.battery.tolist(),
@@ -261,7 +272,7 @@ class FleetManager:
             phase=self.phase.copy(),
             position=positions,
             altitude=tel.altitude,
-            airborne=tel.flight != LANDED,
+            airborne=(tel.flight != LANDED) & tel.link_ok,  # a UAV not heard is not counted in the air
             covering=covering,
             target=target,
             error=np.where(covering, np.hypot(gap[:, 0], gap[:, 1]), np.nan),

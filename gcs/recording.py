@@ -193,7 +193,16 @@ CELL_PALETTE = [  # one colour per UAV's cell (tab10)
 ]
 
 
-WARN_EVENTS = ("region_repaired", "lost", "late_ticks", "recording_dropped")  # shown as warnings in the log
+WARN_EVENTS = (
+    "region_repaired",
+    "lost",
+    "late_ticks",
+    "recording_dropped",
+    "latency",
+    "restarted",
+    "grounded",
+    "telemetry_rejected",
+)  # shown as warnings in the log
 
 
 @dataclass
@@ -201,6 +210,7 @@ class _Buffer:
     t: list[float] = field(default_factory=list)
     tick: list[int] = field(default_factory=list)
     records: list[TickRecord] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)  # events of no tick, logged before its ticks
     written: threading.Event | None = None  # set by the writer when done with it, if someone waits
 
 
@@ -308,6 +318,11 @@ class Recorder:
         ):
             self.flush()
 
+    def add_events(self, events: Sequence[Event]) -> None:
+        """Events that belong to no tick (what was said while the fleet got ready), written with
+        the next batch of ticks, or at close."""
+        self._buffer.events.extend(events)
+
     def flush(self) -> None:
         """Hand the buffered ticks to the writer thread (which sends them and flushes the file)."""
         self._hand_over(self.wait_for_writer)
@@ -317,7 +332,7 @@ class Recorder:
         ``deadline``, time.monotonic(), or ``CLOSE_TIMEOUT_S``); else a buffer that finds no room
         is dropped, and counted."""
         buf = self._buffer
-        if not buf.records:
+        if not buf.records and not buf.events:
             return
         self._buffer = _Buffer()
         if deadline is None:
@@ -356,6 +371,10 @@ class Recorder:
                     buf.written.set()
 
     def _send(self, buf: _Buffer) -> None:
+        for event in buf.events:  # said outside a tick (while getting ready)
+            self._log_event(event, buf.tick[0] if buf.tick else self._tick)
+        if not buf.records:
+            return
         rec, records = self.rec, buf.records
         times = [
             rr.TimeColumn("sim_time", duration=np.array(buf.t)),
@@ -634,16 +653,19 @@ def read_run(path: str | Path) -> RecordedRun:
                     *(str(fields[k][row]) for k in ("event_uav", "event_kind", "event_detail")),
                 )
                 events.append((ev.t, ev))
-    if not info or not state_t:
-        raise RecordingError(f"{path}: not a gcs run recording (no run/info or fleet/state)")
+    if not info:
+        raise RecordingError(f"{path}: not a gcs run recording (no run/info)")
 
     n = len(info["uavs"])
-    t = np.concatenate(state_t)
+    t = np.concatenate(state_t) if state_t else np.zeros(0)
     order = np.argsort(t, kind="stable")
     state: dict[str, NDArray[Any]] = {}
     for name, columns in state_parts.items():
         flat = np.concatenate([c.flatten().to_numpy(zero_copy_only=False) for c in columns])
         state[name] = flat.reshape(-1, n)[order]
+    if not state_t:  # stopped before the mission's first tick: a run of no tick, its events kept
+        names = ("x", "y", "altitude", "error", "covering", "airborne", "inside", "command_speed", "mass", "soc")
+        state = {name: np.zeros((0, n)) for name in (*names, "phase")}
     ct = np.concatenate(cost_t) if cost_t else np.zeros(0)
     cv = np.concatenate(cost_v) if cost_v else np.zeros(0)
     cost = np.zeros(t.size)

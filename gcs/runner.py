@@ -10,7 +10,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 from types import FrameType
@@ -35,7 +35,7 @@ from gcs.live import RunView
 from gcs.recording import Recorder, RecordingWriteError
 from gcs.regions import build_region
 from gcs.summary import RunMetrics
-from gcs.vehicles.base import Backend
+from gcs.vehicles.base import Backend, PreflightError
 
 # The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose.
 FLUSH_EVERY_S = 2.0
@@ -105,6 +105,8 @@ def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controlle
         from sim_backend.response import fleet_models
 
         models = fleet_models(config, dt, mavlink)
+        if c.latency_s > 0.0:  # what the vehicles do, seen through the links
+            models = {uav: replace(m, response=m.response.delayed(c.latency_s)) for uav, m in models.items()}
     return make_controller(
         c.kind,
         c.k,
@@ -224,23 +226,34 @@ def run_fleet(
     stop = _Stop()
     interrupted = False
     skipped = 0  # ticks the loop skipped to stay on time (MAVLink; never the mock)
+    not_ready: str | None = None  # why the fleet never got ready (the preflight gave up)
     recording_error: RecordingWriteError | None = None
     progress = RunView(out, ticks, duration, backend.mode, enabled=not options.quiet, live=options.live)
     started = time.perf_counter()
     try:
         with _signals_to(stop):
             altitudes = {uav: config.uav_altitude(i) for i, uav in enumerate(ids)}
-            backend.preflight(
-                altitudes,
-                config.mavlink.ready_timeout_s,
-                progress.note,
-                stop=lambda: stop.requested,
-                show=progress.waiting,
-            )
-            backend.start_mission()
+            try:
+                backend.preflight(
+                    altitudes,
+                    config.mavlink.ready_timeout_s,
+                    progress.note,
+                    stop=lambda: stop.requested,
+                    show=progress.waiting,
+                )
+            except PreflightError as exc:  # the run ends here, with its records: not a traceback
+                not_ready = f"the fleet did not become ready: {exc}"
+            # What was said while getting ready, at when it was said (before the mission: t < 0).
+            said = [Event(round(t, 3), uav, kind, detail) for t, uav, kind, detail in backend.drain_preflight_events()]
+            events += said
+            recorder.add_events(said)
+            for event in said:
+                progress.event(event)
+            if not_ready is None and not stop.requested:
+                backend.start_mission()
             started = time.perf_counter()
             k, last = 0, -1
-            while k < ticks:
+            while not_ready is None and k < ticks:
                 if stop.requested:
                     interrupted = True
                     break
@@ -264,7 +277,7 @@ def run_fleet(
                 for event in record.events:
                     events.append(event)
                     progress.event(event)
-                    if event.kind == "late_ticks":  # the backend found the rate out of reach: say it
+                    if event.kind in ("late_ticks", "latency"):  # a rate or a link the loop cannot take
                         print(f"gcs: warning: {event.detail}", file=sys.stderr)
                 if on_tick is not None:
                     on_tick(record)
@@ -278,7 +291,7 @@ def run_fleet(
                     skipped += min(following, ticks) - (k + 1)
                     backend.advance_to(min(following, ticks) * dt)
                 k = following
-            interrupted = interrupted or stop.requested
+            interrupted = interrupted or (stop.requested and not_ready is None)
     finally:
         fleet.hold_all()
         backend.hold_all_and_wait()
@@ -314,13 +327,22 @@ def run_fleet(
         late_ticks=late,
         skipped_ticks=skipped,
     )
+    if not_ready is not None:
+        summary["error"] = not_ready
     if options.summary is not None:
         options.summary.parent.mkdir(parents=True, exist_ok=True)
         options.summary.write_text(json.dumps(summary, indent=2) + "\n")
+    if not_ready is not None:
+        print(f"gcs: error: {not_ready}", file=sys.stderr)
+        return summary, 1
     if recording_error is not None:  # the run itself went on; its record is not whole: status 1
         print(f"gcs: error: {recording_error}", file=sys.stderr)
         return summary, 1
     return summary, (130 if interrupted else 0)
+
+
+def _span(counts: dict[str, Any]) -> str:
+    return "none (no tick)" if counts["min"] is None else f"{counts['min']}..{counts['max']}"
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -340,16 +362,16 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  tracking error  settled rms {m(te['settled_rms'])}   settled max {m(te['settled_max'])}"
         f"   final max {m(te['final_max'])}"
         + (f"   first arrival {te['first_arrival_s']:.1f} s" if te.get("first_arrival_s") is not None else ""),
-        f"  airborne        {air['min']}..{air['max']}"
-        f"   covering {cover['min']}..{cover['max']} (mean {cover['mean']:.2f})",
-        f"  coverage cost   mean {cost['mean']:.2f}   final {cost['final']:.2f} m^2",
+        f"  airborne        {_span(air)}   covering {_span(cover)}"
+        + (f" (mean {cover['mean']:.2f})" if cover["mean"] is not None else ""),
+        f"  coverage cost   mean {m(cost['mean'], '')}   final {m(cost['final'], ' m^2')}",
         f"  min separation  {m(summary['min_separation_m'])}"
         f"   max command {m(summary['max_command_speed_mps'], ' m/s')}"
         f"   outside region {summary['time_outside_region_s']:.2f} s",
     ]
     battery = summary.get("battery") or {}
     bound = battery.get("bound")
-    if bound and battery.get("policy") != "schedule":
+    if bound and battery.get("policy") != "schedule" and cover["mean"] is not None:
         low = battery.get("min_soc_airborne")
         ratio = cover["mean"] / bound["covering"] if bound["covering"] else float("nan")
         lines.append(

@@ -154,9 +154,10 @@ def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0
 
     separation = min_covering_separation(run.position, run.covering)
 
-    def counts(values: NDArray[np.int_]) -> dict[str, float]:
-        arr = values if values.size else np.zeros(1, dtype=int)
-        return {"min": int(arr.min()), "max": int(arr.max()), "mean": round(float(arr.mean()), 4)}
+    def counts(values: NDArray[np.int_]) -> dict[str, float | None]:
+        if not values.size:  # no tick: not "none of them", but nothing known
+            return {"min": None, "max": None, "mean": None}
+        return {"min": int(values.min()), "max": int(values.max()), "mean": round(float(values.mean()), 4)}
 
     outside_ticks = int(np.sum(np.any(run.covering & ~run.inside, axis=1))) if ticks else 0
     out: dict[str, Any] = {
@@ -168,7 +169,7 @@ def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0
         "uavs": meta.get("uavs"),
         "events": meta.get("events", []),
         "tracking_error_m": {
-            "final_max": float(final.max()) if final.size else 0.0,
+            "final_max": float(final.max()) if final.size else None,  # None: nobody covered at the end
             "settled_max": float(settled_err.max()) if settled_err.size else None,
             "settled_rms": float(np.sqrt(np.mean(settled_err**2))) if settled_err.size else None,
             # when the last UAV first arrived at its centroid (None: some never did)
@@ -179,11 +180,11 @@ def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0
         "airborne": counts(run.airborne.sum(axis=1)),
         "covering": counts(run.covering.sum(axis=1)),
         "coverage_cost": {
-            "mean": float(run.coverage_cost.mean()) if ticks else 0.0,
-            "final": float(run.coverage_cost[-1]) if ticks else 0.0,
+            "mean": float(run.coverage_cost.mean()) if ticks else None,
+            "final": float(run.coverage_cost[-1]) if ticks else None,
         },
         "min_separation_m": None if separation == float("inf") else separation,
-        "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else 0.0,
+        "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else None,
         "time_outside_region_s": round(outside_ticks * dt, 6),
         # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
         # late, and ticks skipped because the loop was more than a period behind. Not given (a

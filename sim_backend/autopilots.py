@@ -101,6 +101,9 @@ class SimAutopilot:
         self.params: dict[str, float] = self.initial_params()
         self.silent_until = -math.inf  # a radio outage: nothing in, nothing out until then
         self.mode_log: list[tuple[float, str]] = [(started, self.mode)]
+        self.killed = False  # its process stopped: nothing in, nothing out, until restarted
+        self.refuse_modes_until = -math.inf  # a fault: every mode change refused until then
+        self.gps_glitch = (-math.inf, 0.0, 0.0)  # a fault: (until, east m, north m) the position is off by
 
     # -- what subclasses say -----------------------------------------------------------------
 
@@ -134,7 +137,31 @@ class SimAutopilot:
 
     def alive(self, now: float) -> bool:
         """Booted, and its radio link up."""
-        return self.age(now) >= self.readiness.heartbeat_s and now >= self.silent_until
+        return not self.killed and self.age(now) >= self.readiness.heartbeat_s and now >= self.silent_until
+
+    def kill(self, now: float) -> None:
+        """Its process stops: silent and deaf; in the air, it comes down where it is."""
+        self.killed = True
+        self.outbox.clear()
+        self.armed = False
+        if self.airborne:
+            self.plant.position[self.row, 2] = 0.0
+            self.set_law(Law.GROUND)
+
+    def restart(self, now: float) -> None:
+        """Booted again, as SITL restarted: on the ground, disarmed, in its first mode, boot time
+        from zero, its stream rates the defaults (what a GCS asked for is forgotten)."""
+        if self.airborne:
+            self.kill(now)
+        self.killed = False
+        self.started = now
+        self.armed = False
+        self.mode = self.initial_mode()
+        self.mode_log.append((now, self.mode))
+        self.streams = dict(self.default_streams)
+        self._next_due.clear()
+        self.outbox.clear()
+        self.last_setpoint = -math.inf
 
     def gps_ok(self, now: float) -> bool:
         return self.age(now) >= self.readiness.gps_s
@@ -183,6 +210,8 @@ class SimAutopilot:
         """Build one telemetry message by id (None: not one this vehicle sends)."""
         p = self.plant
         x, y, z = p.position[self.row]
+        if now < self.gps_glitch[0]:
+            x, y = x + self.gps_glitch[1], y + self.gps_glitch[2]
         ve, vn, vu = p.ground_velocity[self.row]
         ok = self.gps_ok(now)
         if message_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
@@ -376,6 +405,9 @@ class SimAutopilot:
         return False
 
     def request_mode(self, name: str, now: float) -> tuple[int, str]:
+        if now < self.refuse_modes_until and name != self.mode:
+            self.statustext(f"Mode change to {name} failed: fault injected")
+            return DENIED, ""
         result, text = self.on_mode(name, now)
         if text:
             self.statustext(text)

@@ -31,6 +31,7 @@ from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness
 from sim_backend.battery import Battery
 from sim_backend.boat import ChargingPads
 from sim_backend.disturbance import RotatingWind
+from sim_backend.faults import FaultEvent, Faults, FaultyLink
 from sim_backend.plant import Law, VehiclePlant
 from sim_backend.profiles import IDEAL, fleet_profiles
 
@@ -53,6 +54,8 @@ class Endpoint:
     closed_until: float | None = None  # TCP: the port is closed (the instance restarting) until then
     connections: int = 0  # TCP connections accepted
     claim: socket.socket | None = None  # udpin: held while this process serves the endpoint
+    inbound: FaultyLink | None = None  # injected faults on what gcs sends ...
+    outbound: FaultyLink | None = None  # ... and on what the vehicles send
 
     def write(self, data: bytes) -> None:
         try:
@@ -123,8 +126,17 @@ def open_endpoint(url: str) -> Endpoint:
 class SimFleet:
     """Every mock vehicle of a fleet file, their sockets, and the loop that runs them."""
 
-    def __init__(self, config: FleetConfig, fast: bool = False, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        config: FleetConfig,
+        fast: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+        faults: Faults | None = None,
+    ) -> None:
+        """``faults``: what to inject (None: the fleet file's ``sim.faults``). ValueError: faults
+        naming an endpoint or a UAV the fleet file does not have; OSError: a port is taken."""
         sim = config.sim
+        faults = faults if faults is not None else sim.faults
         self.clock = clock
         self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
         fast = fast or sim.fast
@@ -149,6 +161,7 @@ class SimFleet:
         self.physics_dt = 1.0 / sim.physics_hz
         self.endpoints: dict[str, Endpoint] = {}
         self.vehicles: list[SimAutopilot] = []
+        self.by_uav: dict[str, SimAutopilot] = {}
         b = config.battery
         power = PowerModel(b.capacity_wh, b.hover_w, b.drag)
         charge = ChargeModel(config.usv.charge_time_s, config.usv.swap_time_s)
@@ -170,6 +183,7 @@ class SimFleet:
             )
             self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
             self.vehicles.append(vehicle)
+            self.by_uav[uav.id] = vehicle
         self.boat: SimAutopilot | None = None
         if has_boat:
             row = len(config.uavs)
@@ -186,11 +200,53 @@ class SimFleet:
             self._endpoint(config.usv.endpoint).vehicles[self.boat.sysid] = self.boat
             self.vehicles.append(self.boat)
         self.pads = ChargingPads(config.usv.pads)
+        self.started = started
+        self.faults = faults or Faults()
+        self._fault_events = sorted(self.faults.events, key=lambda e: e.at)
+        self.faults_done: list[tuple[float, FaultEvent]] = []  # (when, what) of every fault applied
+        self._check_faults()
+        for index, (url, endpoint) in enumerate(self.endpoints.items()):
+            link = self.faults.for_endpoint(url)
+            if link is not None:
+                seed = 2 * (1000 * self.faults.seed + index)  # each direction of each link its own draws
+                endpoint.inbound = FaultyLink(link, endpoint.tcp, seed=seed)
+                endpoint.outbound = FaultyLink(link, endpoint.tcp, seed=seed + 1)
         self.selector = selectors.DefaultSelector()
         for endpoint in self.endpoints.values():
             self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
         self.t_sim = started
         self.steps = 0
+
+    def _check_faults(self) -> None:
+        for link in self.faults.links:
+            if link.endpoint != "*" and link.endpoint not in self.endpoints:
+                raise ValueError(f"faults: endpoint {link.endpoint!r} is not one of the fleet file's")
+        for event in self._fault_events:
+            if event.uav is not None and event.uav not in self.by_uav:
+                raise ValueError(f"faults: uav {event.uav!r} is not a MAVLink UAV of the fleet file")
+            if event.fault == "boat_stop" and self.boat is None:
+                raise ValueError("faults: boat_stop, but the fleet file has no MAVLink boat (usv.endpoint)")
+
+    def _apply_faults(self, now: float) -> None:
+        """The vehicle faults whose time has come (seconds after the sim started)."""
+        while self._fault_events and now - self.started >= self._fault_events[0].at:
+            event = self._fault_events.pop(0)
+            self.faults_done.append((now, event))
+            vehicle = self.by_uav.get(event.uav or "")
+            if event.fault == "boat_stop" and self.boat is not None:
+                self.plant.cruise[self.boat.row] = 0.0
+            elif vehicle is None:
+                continue
+            elif event.fault == "kill":
+                vehicle.kill(now)
+            elif event.fault == "restart":
+                vehicle.restart(now)
+            elif event.fault == "gps_glitch":
+                vehicle.gps_glitch = (now + event.for_s, *event.offset_m)
+            elif event.fault == "refuse_mode":
+                vehicle.refuse_modes_until = now + event.for_s
+            elif event.fault == "battery":
+                vehicle.battery.soc = event.soc
 
     def _endpoint(self, url: str) -> Endpoint:
         if url not in self.endpoints:
@@ -228,6 +284,12 @@ class SimFleet:
                     endpoint.peer = peer
         except (BlockingIOError, ConnectionRefusedError, ConnectionResetError):
             return
+        if endpoint.inbound is not None:  # a bad link: it arrives later, or never
+            endpoint.inbound.put(data, now)
+            return
+        self._deliver(endpoint, data, now)
+
+    def _deliver(self, endpoint: Endpoint, data: bytes, now: float) -> None:
         if not endpoint.tcp:  # a datagram holds whole frames: a truncated one must not spill over
             endpoint.parser = _parser()
         for message in endpoint.parser.parse_buffer(data) or []:
@@ -263,6 +325,11 @@ class SimFleet:
             if steps > 10:  # fell far behind (a stall): skip ahead rather than race to catch up
                 self.t_sim = now
         self._reopen_due()
+        self._apply_faults(now)
+        for endpoint in self.endpoints.values():
+            if endpoint.inbound is not None:
+                for data in endpoint.inbound.due(now):
+                    self._deliver(endpoint, data, now)
         for vehicle in self.vehicles:
             vehicle.due(now)
         for endpoint in self.endpoints.values():
@@ -271,7 +338,16 @@ class SimFleet:
                 if closed:  # nobody can hear it
                     vehicle.outbox.clear()
                 while vehicle.outbox:
-                    endpoint.write(vehicle.outbox.popleft())
+                    data = vehicle.outbox.popleft()
+                    if endpoint.outbound is not None:
+                        endpoint.outbound.put(data, now)
+                    else:
+                        endpoint.write(data)
+            if endpoint.outbound is not None:
+                if closed:
+                    endpoint.outbound.clear()
+                for data in endpoint.outbound.due(now):
+                    endpoint.write(data)
 
     def _aboard_step(self, before: NDArray[np.float64]) -> None:
         """UAVs landed on the USV ride on it, and its pads charge them (see sim_backend.boat)."""
@@ -370,9 +446,17 @@ class SimFleet:
         return lines
 
 
-def serve(config: FleetConfig, fast: bool, stop: Callable[[], bool], report: Callable[[str], None]) -> None:
+def serve(
+    config: FleetConfig,
+    fast: bool,
+    stop: Callable[[], bool],
+    report: Callable[[str], None],
+    faults: Faults | None = None,
+) -> None:
     """Run the mock vehicles of ``config`` until ``stop()`` says so (``gcs sim``)."""
-    fleet = SimFleet(config, fast=fast)
+    fleet = SimFleet(config, fast=fast, faults=faults)
+    if fleet.faults.links or fleet.faults.events:
+        report(f"faults: {len(fleet.faults.links)} on links, {len(fleet.faults.events)} on vehicles")
     for line in fleet.describe():
         report(line)
     try:

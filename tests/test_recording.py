@@ -59,9 +59,9 @@ def test_a_run_stopped_before_its_first_tick_still_has_a_summary():
     summary = RunMetrics(settle_s=5.0, dt=0.02).summary(mode="mavlink", controller="fatii", uavs=3, interrupted=True)
     assert summary["ticks"] == 0 and summary["interrupted"] is True
     assert summary["tracking_error_m"] == {
-        "final_max": 0.0,
+        "final_max": None,
         "settled_max": None,
         "settled_rms": None,
         "first_arrival_s": None,
     }
-    assert summary["airborne"] == {"min": 0, "max": 0, "mean": 0.0}
+    assert summary["airborne"] == {"min": None, "max": None, "mean": None}  # not known: not zero

@@ -65,6 +65,19 @@ class VelocityResponse:
         per_tick = np.diff(x) / dt  # the step's displacement per tick, in units of dt
         return cls(dt, np.diff(per_tick, prepend=0.0), name)
 
+    def delayed(self, seconds: float) -> VelocityResponse:
+        """The vehicle as seen through links that delay the loop by ``seconds`` (the round trip:
+        the setpoint's way out and the position's way back). A delay that is not a whole number
+        of ticks is split between the two ticks around it."""
+        if seconds <= 0.0:
+            return self
+        ticks = seconds / self.dt
+        whole, fraction = int(ticks), ticks - int(ticks)
+        g = np.zeros(whole + self.length + 1)
+        g[whole : whole + self.length] += (1.0 - fraction) * self.pulse
+        g[whole + 1 : whole + 1 + self.length] += fraction * self.pulse
+        return VelocityResponse(self.dt, np.trim_zeros(g, "b"), f"{self.name}+{seconds:g}s")
+
     @property
     def length(self) -> int:
         return int(self.pulse.size)

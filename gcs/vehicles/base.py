@@ -107,6 +107,10 @@ class Vehicle(ABC):
         """
 
 
+class PreflightError(Exception):
+    """Vehicles that never became ready to cover, with the reason each gave."""
+
+
 class Backend(ABC):
     """A fleet of vehicles plus the USV, and the passage of time."""
 
@@ -132,6 +136,11 @@ class Backend(ABC):
 
     def drain_events(self) -> list[tuple[str, str, str]]:
         """What the vehicles said since the last call: (uav id, kind, detail); none by default."""
+        return []
+
+    def drain_preflight_events(self) -> list[tuple[float, str, str, str]]:
+        """What was said while getting ready: (t, uav id, kind, detail), t in seconds before the
+        mission's start (negative); none by default."""
         return []
 
     def preflight(  # noqa: B027 (vehicles that start in the air need nothing)

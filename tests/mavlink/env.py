@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from gcs.config import FleetConfig, load_fleet
+from sim_backend.faults import Faults
 from sim_backend.server import SimFleet
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -62,9 +63,9 @@ def fleet_file(tmp_path: Path, uavs: list[dict], **sections: dict) -> Path:
 
 
 @contextlib.contextmanager
-def mock_vehicles(path: Path) -> Iterator[SimFleet]:
+def mock_vehicles(path: Path, faults: Faults | None = None) -> Iterator[SimFleet]:
     """The MAVLink mock vehicles of a fleet file, served from a thread of this process."""
-    fleet = SimFleet(load_fleet(path))
+    fleet = SimFleet(load_fleet(path), faults=faults)
     stop = threading.Event()
     thread = threading.Thread(target=fleet.run, args=(stop.is_set,), daemon=True)
     thread.start()

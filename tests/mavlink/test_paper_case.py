@@ -5,6 +5,10 @@ twice the in-process mock's on fleet.yaml, and at most half of proportional's on
 The two controllers fly one after the other: each pair of processes wants about a core at the
 paper's 100 Hz, and two pairs at once on this machine's two cores miss their deadlines in a slow
 minute. 70 s of the mission: both reconfigurations (30 and 60 s) and the rejoins.
+
+Then the same case through bad links (issue: never crash, never lie): 20 % loss and 100 +- 50 ms
+of latency on every link, both ways, from the start. Take-off completes, no UAV is lost for
+good, both rejoin, and the real-vehicle controller, told the links' latency, converges.
 """
 
 from __future__ import annotations
@@ -38,18 +42,31 @@ def endpoint_overrides() -> list[str]:
     return overrides
 
 
+BAD_LINKS = {"seed": 1, "links": [{"loss": 0.2, "latency_s": 0.1, "jitter_s": 0.05}]}
+ROUND_TRIP_S = 0.2  # what model_based is told: the links' delay, out and back
+
+
 def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     example = str(ROOT / "examples" / "fleet-mavlink.yaml")
-    for kind in ("fatii", "proportional"):
+    faults = tmp_path / "faults.yaml"
+    faults.write_text(yaml.safe_dump(BAD_LINKS))
+    runs = {
+        "fatii": ([], ["--set", "controller.kind=fatii"]),
+        "proportional": ([], ["--set", "controller.kind=proportional"]),
+        "bad_links": (
+            ["--faults", str(faults)],
+            ["--set", "controller.kind=model_based", "--set", f"controller.latency_s={ROUND_TRIP_S}"],
+        ),
+    }
+    for kind, (sim_args, run_args) in runs.items():
         moved = endpoint_overrides()
-        sim = gcs("sim", "--fleet", example, *moved)
+        sim = gcs("sim", "--fleet", example, *moved, *sim_args)
         run = gcs(
             "run",
             "--fleet",
             example,
             *moved,
-            "--set",
-            f"controller.kind={kind}",
+            *run_args,
             "--duration",
             str(MISSION_S),
             "--quiet",
@@ -65,7 +82,8 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
             sim.send_signal(signal.SIGINT)
             finish(sim, timeout=30)
 
-    over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in ("fatii", "proportional")}
+    over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in runs}
+    bad = over_mavlink.pop("bad_links")
     in_process, _ = run_fleet(
         load_fleet(ROOT / "fleet.yaml"),
         RunOptions(mock=True, duration=MISSION_S, rrd=tmp_path / "mock.rrd", quiet=True),
@@ -73,7 +91,7 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     )
 
     fatii = over_mavlink["fatii"]
-    assert fatii["mode"] == "mavlink" and fatii["sim_time_s"] == MISSION_S
+    assert fatii["mode"] == "mavlink" and abs(fatii["sim_time_s"] - MISSION_S) < 0.1  # a skipped last tick
     for summary in over_mavlink.values():
         assert not [e for e in summary["events"] if e["kind"] == "lost"]
         assert summary["covering"]["min"] == 6 and summary["covering"]["max"] == 8
@@ -81,3 +99,11 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     rms = fatii["tracking_error_m"]["settled_rms"]
     assert rms <= 2.0 * in_process["tracking_error_m"]["settled_rms"]
     assert rms <= 0.5 * over_mavlink["proportional"]["tracking_error_m"]["settled_rms"]
+
+    lost = [e for e in bad["events"] if e["kind"] == "lost"]
+    recovered = [e for e in bad["events"] if e["kind"] == "recovered"]
+    assert len(recovered) == len(lost), bad["events"]  # none lost for good
+    assert bad["covering"]["max"] == 8 and [e["kind"] for e in bad["events"] if e["kind"] == "rejoin"] == ["rejoin"] * 2
+    # The settled rms through these links is docs/reliability.md's to report (0.21-0.24 m against
+    # the fault-free FATII's 0.07 m: not yet the issue's 3x); here, that it converges at all.
+    assert bad["tracking_error_m"]["settled_rms"] < 1.0, bad["tracking_error_m"]

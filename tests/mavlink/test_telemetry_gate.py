@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.vehicles.mavlink.vehicle import MavlinkVehicle
@@ -58,3 +59,125 @@ def test_a_battery_above_a_full_charge_is_no_reading():
     assert math.isnan(v.battery) and v.rejected["battery"] == 1
     v._apply(wire(mavlink.MAVLink_battery_status_message(0, 0, 0, 2500, [0] * 10, -1, -1, -1, 80)), now=0.1)
     assert v.battery == 0.8
+
+
+def position(t_ms: int, lat: float = -35.363261, lon: float = 149.165230, rel_alt_m: float = 10.0):
+    return mavlink.MAVLink_global_position_int_message(
+        t_ms, round(lat * 1e7), round(lon * 1e7), round((584 + rel_alt_m) * 1e3), round(rel_alt_m * 1e3), 0, 0, 0, 0
+    )
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def flying_vehicle():
+    """A vehicle gcs flies (stage FLYING), with a position, heard at t = 0."""
+    from gcs.vehicles.mavlink.vehicle import Stage
+
+    clock, events = _Clock(), []
+    v = MavlinkVehicle("uav1", _UpLink(), sysid=1, clock=clock, events=lambda *e: events.append(e))
+    armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    v._apply(wire(mavlink.MAVLink_heartbeat_message(2, 3, armed, 4, 4, 3)), now=0.0)
+    v._apply(wire(position(50_000)), now=0.0)
+    v.stage = Stage.FLYING
+    return v, events, clock
+
+
+def test_a_vehicle_that_only_sends_heartbeats_is_not_live():
+    """Any message counted as a live link: a restarted vehicle's HEARTBEATs kept gcs flying a
+    position 19 m up that was no longer true."""
+    v, _, _ = flying_vehicle()
+    assert v.link_ok(1.0)
+    beat = wire(mavlink.MAVLink_heartbeat_message(2, 3, mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 4, 4, 3))
+    for t in (1.0, 2.0, 3.0, 3.5):
+        v._apply(beat, now=t)
+    assert v.heard(3.5) and not v.link_ok(3.5)  # heard, but its position is 3.5 s old
+
+
+def test_boot_time_going_back_is_a_restart():
+    from gcs.vehicles.mavlink.vehicle import Stage
+
+    v, events, _ = flying_vehicle()
+    v._apply(wire(position(1_500, rel_alt_m=0.0)), now=5.0)  # booted 1.5 s ago, on the ground
+    assert ("uav1", "restarted", "boot time back from 50.0 s to 1.5 s") in events
+    assert v.stage is Stage.CONNECTING and v.restarts == 1 and not v.armed
+    assert v.position_seen and v.rel_alt == 0.0  # the restarted vehicle's own position is believed
+    assert not v._streams_requested  # what it was asked to stream, it has forgotten: asked again
+
+
+def test_a_late_position_overtaken_on_the_way_is_dropped():
+    v, events, _ = flying_vehicle()
+    v._apply(wire(position(50_200, lat=-35.363200)), now=0.2)
+    v._apply(wire(position(50_100, lat=-35.363300)), now=0.25)  # sent before the last: reordered
+    assert v.stale == 1 and math.isclose(v.lat, -35.3632) and v.restarts == 0 and not events
+
+
+def test_disarmed_while_flying_is_not_flying():
+    from gcs.vehicles.base import Flight
+
+    v, events, _ = flying_vehicle()
+    v._apply(wire(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 3, 3)), now=1.0)
+    assert events[-1][1] == "restarted" and v.flight is Flight.LANDED
+
+
+def test_a_position_jump_no_vehicle_can_make_is_rejected_then_believed_if_it_stays():
+    v, events, _ = flying_vehicle()
+    jumped = -35.363261 + 500 / 111_320  # 500 m north, 0.1 s later
+    v._apply(wire(position(50_100, lat=jumped)), now=0.1)
+    assert math.isclose(v.lat, -35.363261) and v.rejected["jump"] == 1
+    assert events[-1][1] == "telemetry_rejected" and "500 m in 0.10 s" in events[-1][2]
+    v._apply(wire(position(50_600, lat=jumped)), now=0.6)
+    assert math.isclose(v.lat, -35.363261)  # still rejected: not yet there for JUMP_ACCEPT_S
+    v._apply(wire(position(51_200, lat=jumped)), now=1.2)
+    assert math.isclose(v.lat, jumped, abs_tol=1e-6) and events[-1][1] == "position_jump"
+    v._apply(wire(position(51_300, lat=jumped + 2 / 111_320)), now=1.3)  # 2 m in 0.1 s: flight
+    assert math.isclose(v.lat, jumped + 2 / 111_320, abs_tol=1e-6)
+
+
+def test_a_take_off_whose_acknowledgement_was_lost_is_not_retried_for_ever():
+    """The resend of NAV_TAKEOFF is refused ("Takeoff: already flying"): the climb under way is
+    its acknowledgement (with 30 % loss gcs retried until the ready timeout, then exit 1)."""
+    v, events, clock = flying_vehicle()
+    v.link = _SendingLink()
+    v.rel_alt = 0.0
+    v.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+    task = v._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10, done=v._climbing)
+    next(task)  # sent; its acknowledgement is lost
+    clock.now = 1.5
+    next(task)  # timed out: resent
+    assert len(v.link.sent) == 2
+    v.landed_state = mavlink.MAV_LANDED_STATE_TAKEOFF  # the first one was carried out: it climbs
+    ack = mavlink.MAVLink_command_ack_message(mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_RESULT_FAILED, 0, 0, 255, 190)
+    v._apply(wire(ack), now=1.6)
+    with pytest.raises(StopIteration):
+        next(task)  # the refusal of the resend, with the climb under way, is the acknowledgement
+    assert not [e for e in events if e[1] == "command_refused"]
+
+
+def test_a_command_whose_effect_is_seen_needs_no_acknowledgement():
+    v, _, clock = flying_vehicle()
+    v.link = _SendingLink()
+    seen = {"armed": False}
+    task = v._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, done=lambda: seen["armed"])
+    next(task)
+    seen["armed"] = True  # the HEARTBEAT says armed; the ACK is lost
+    clock.now = 0.2
+    with pytest.raises(StopIteration):
+        next(task)
+    assert len(v.link.sent) == 1
+
+
+class _SendingLink:
+    up = True
+
+    def __init__(self) -> None:
+        self.sent: list = []
+        self.encoder = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def send(self, message) -> None:
+        self.sent.append(message)

@@ -126,7 +126,11 @@ def autopilot_for(heartbeat_autopilot: int, mav_type: int) -> Autopilot:
     if heartbeat_autopilot == mavlink.MAV_AUTOPILOT_PX4:
         return Px4(mav_type)
     if heartbeat_autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-        return ArduPilot(mav_type)
+        ardupilot = ArduPilot(mav_type)
+        needed = {ardupilot.velocity_mode, ardupilot.hold_mode, ardupilot.land_mode}
+        if not needed <= set(ardupilot.modes):  # a type without GUIDED (a tracker, a camera, ...)
+            raise ValueError(f"ArduPilot vehicle type {mav_type} has no {', '.join(sorted(needed))} modes to fly")
+        return ardupilot
     raise ValueError(f"unsupported autopilot {heartbeat_autopilot} (only ArduPilot and PX4 are flown)")
 
 

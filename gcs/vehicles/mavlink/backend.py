@@ -21,14 +21,12 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.config import ConfigError, FleetConfig
+from gcs.control import PAPER_GAIN
+from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
-from gcs.vehicles.base import Backend, FleetTelemetry, UsvTelemetry
+from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
-
-
-class PreflightError(Exception):
-    """Vehicles that never became ready to cover, with the reason each gave."""
 
 
 class MavlinkBackend(Backend):
@@ -38,6 +36,7 @@ class MavlinkBackend(Backend):
         self, config: FleetConfig, source: str = "fleet file", clock: Callable[[], float] = time.monotonic
     ) -> None:
         m = config.mavlink
+        self.config = config
         self.clock = clock
         self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
         self.timings = MavlinkTimings(
@@ -68,7 +67,14 @@ class MavlinkBackend(Backend):
             seen[key] = uav.id
             link = self._link(uav.endpoint, source, f"uavs.{index}.endpoint")
             self.vehicles[uav.id] = MavlinkVehicle(
-                uav.id, link, sysid, telemetry_hz=m.telemetry_hz, timings=self.timings, clock=clock, events=self._event
+                uav.id,
+                link,
+                sysid,
+                telemetry_hz=m.telemetry_hz,
+                timings=self.timings,
+                clock=clock,
+                events=self._event,
+                max_speed=config.uav_max_speed(index),
             )
         self.boat: MavlinkVehicle | None = None
         if config.usv.endpoint:
@@ -92,6 +98,7 @@ class MavlinkBackend(Backend):
         self._t0: float | None = None
         self._heartbeat_sent = -math.inf
         self.lateness: list[float] = []  # s each tick woke after its deadline
+        self._preflight_events: list[tuple[float, str, str, str]] = []
         self.late_ticks = 0  # ticks that started more than half a period after their deadline
         self.sleep: Callable[[float], None] = time.sleep  # the pacing's wait (a test's, with its clock)
         self._period = 1.0 / config.run.rate_hz
@@ -118,6 +125,10 @@ class MavlinkBackend(Backend):
 
     def _event(self, uav: str, kind: str, detail: str) -> None:
         self._pending_events.append((uav, kind, detail))
+
+    def drain_preflight_events(self) -> list[tuple[float, str, str, str]]:
+        events, self._preflight_events = self._preflight_events, []
+        return events
 
     def drain_events(self) -> list[tuple[str, str, str]]:
         events, self._pending_events = self._pending_events, []
@@ -154,8 +165,9 @@ class MavlinkBackend(Backend):
         alt = np.array([v.alt_amsl for v in vehicles])
         east, north, _ = self.frame.to_enu(lat, lon, alt)
         velocity = np.array([[v.velocity_ned[1], v.velocity_ned[0]] for v in vehicles]).reshape(-1, 2)
+        lead = np.array([v.position_lead(now) for v in vehicles])  # every position as old as the typical
         return FleetTelemetry(
-            position=np.stack([east, north], axis=1),
+            position=np.stack([east, north], axis=1) + velocity * lead[:, None],
             velocity=velocity,
             altitude=np.array([v.rel_alt for v in vehicles]),
             flight=np.array([int(v.flight) for v in vehicles]),
@@ -177,8 +189,18 @@ class MavlinkBackend(Backend):
     def mission_time(self) -> float:
         return 0.0 if self._t0 is None else self.clock() - self._t0
 
+    def round_trip_s(self) -> float | None:
+        """The median time from a command to its acknowledgement, over every vehicle (None: none yet)."""
+        samples = [rtt for v in self._all() for rtt in v.round_trips]
+        return float(np.median(samples)) if samples else None
+
     def start_mission(self) -> None:
         self._t0 = self.clock()
+        c = self.config.controller
+        k = c.k if c.k is not None else PAPER_GAIN
+        warning = latency_warning(c.kind, k, c.latency_s, self.round_trip_s(), 1.0 / self.config.run.rate_hz)
+        if warning is not None:
+            self._event("", "latency", warning)
 
     def advance_to(self, t: float) -> None:
         if self._t0 is None:
@@ -254,6 +276,7 @@ class MavlinkBackend(Backend):
         told: set[str] = set()
         shown: dict[str, str] = {}
         said: dict[tuple[str, str, str], int] = {}
+        first_said: dict[tuple[str, str, str], float] = {}
         try:
             while True:
                 now = self._update()
@@ -271,6 +294,7 @@ class MavlinkBackend(Backend):
                 for uav, kind, detail in self.drain_events():
                     key = (uav, kind, detail)
                     said[key] = said.get(key, 0) + 1
+                    first_said.setdefault(key, now)
                     if said[key] == 1:
                         report(f"{uav or 'link'}: {kind.replace('_', ' ')}: {detail}")
                 if show is not None:
@@ -281,12 +305,17 @@ class MavlinkBackend(Backend):
                     raise PreflightError(self._not_ready())
                 time.sleep(0.02)
         finally:
-            # What was said while waiting, once each, with its count, for the run's events.
-            collapsed = [
-                (uav, kind, f"{detail} (x{n} while getting ready)" if n > 1 else detail)
-                for (uav, kind, detail), n in said.items()
+            # What was said while waiting, once each, with its count, for the run's events, at
+            # when it was first said: seconds before the end of the preflight (the mission's start).
+            for uav, kind, detail in self.drain_events():  # what came after the last look
+                key = (uav, kind, detail)
+                said[key] = said.get(key, 0) + 1
+                first_said.setdefault(key, self.clock())
+            end = self.clock()
+            self._preflight_events += [
+                (first_said[key] - end, key[0], key[1], f"{key[2]} (x{n} while getting ready)" if n > 1 else key[2])
+                for key, n in said.items()
             ]
-            self._pending_events[:0] = collapsed
 
     def _not_ready(self) -> str:
         parts = []

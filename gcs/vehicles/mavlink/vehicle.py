@@ -61,6 +61,16 @@ STREAMS: dict[int, float | None] = {
 HANDOVER_SPEED_MPS = 0.5  # at most this fast relative to the pad when LAND takes over (and "still")
 GROUND_ALT_M = 0.3  # relative altitude under which a landing UAV is on the ground
 STILL_ON_GROUND_S = 5.0  # still on the ground in LAND this long, not declared landed: gcs disarms it
+IMPLAUSIBLE_SPEEDS = 3.0  # a move faster than this many times the UAV's speed cap is a jump, not flight
+MIN_IMPLAUSIBLE_SPEED_MPS = 30.0  # ... and than this (a vehicle without a cap, gusts on top of it)
+JUMP_MIN_DT_S = 0.05  # ... measured over at least this long (the vehicle's boot time has ms steps)
+JUMP_ACCEPT_S = 1.0  # a jumped position reported this long is believed (the EKF re-anchored)
+METRES_PER_DEGREE = 111_320.0  # of latitude; enough for a plausibility bound
+LAG_SAMPLES = 255  # positions over which the typical latency is the median
+LAG_EVERY = 16  # ... recomputed every this many
+MAX_LEAD_S = 0.5  # a position is carried along its velocity at most this far (a burst of loss: no further)
+RESTART_BACKSTEP_MS = 2000  # boot time this far back is a restart; less is a late (reordered) message
+STREAMS_AGAIN_S = 3.0  # heard, but no position for this long: ask for the streams again
 FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
 
 
@@ -95,18 +105,20 @@ class MavlinkVehicle(Vehicle):
         clock: Callable[[], float] | None = None,
         events: EventSink | None = None,
         commanded: bool = True,
+        max_speed: float = 15.0,
     ) -> None:
         import time
 
         self.id = uav_id
         self.commanded = commanded  # False: only listened to (the boat, which follows its own mission)
+        self.plausible_speed = max(MIN_IMPLAUSIBLE_SPEED_MPS, IMPLAUSIBLE_SPEEDS * max_speed)  # m/s
         self.link = link
         self.sysid, self.compid = sysid, compid
         self.telemetry_hz = telemetry_hz
         self.timings = timings or MavlinkTimings()
         self.clock = clock or time.monotonic
         self._events = events or (lambda uav, kind, detail: None)
-        self.inbox: deque[Any] = deque()
+        self.inbox: deque[tuple[float, Any]] = deque()  # (arrival time, message)
         self.autopilot: Autopilot | None = None
         self.stage = Stage.CONNECTING
         # Latest telemetry, as the autopilot reported it.
@@ -119,6 +131,7 @@ class MavlinkVehicle(Vehicle):
         self.rel_alt = 0.0
         self.velocity_ned = np.zeros(3)
         self.position_seen = False
+        self.position_heard = -math.inf  # when the last position was accepted: liveness counts this
         self.gps_fix = 0
         self.battery = math.nan
         self.statustext: deque[tuple[float, int, str]] = deque(maxlen=8)
@@ -135,14 +148,26 @@ class MavlinkVehicle(Vehicle):
         self._hold_stream = False  # PX4: stream zero setpoints while waiting to enter OFFBOARD
         self.time_boot_ms = 0
         self.rejected: dict[str, int] = {}  # telemetry dropped as impossible, by kind
+        self.stale = 0  # positions older than the latest (reordered on the way): dropped
+        self._jump_since: float | None = None
+        self.round_trips: deque[float] = deque(maxlen=32)  # s from a COMMAND_LONG to its ACK
+        self._ack_arrived: dict[int, float] = {}
+        self._position_boot_s = 0.0  # the vehicle's own time of the position held
+        self._arrival_lag: deque[float] = deque(maxlen=LAG_SAMPLES)  # arrival - vehicle time, s
+        self._typical_lag = 0.0  # their median: the clocks' offset plus the typical latency
+        self.restarts = 0
+        self._streams_asked_at = -math.inf
+        self._position_stream_at = -math.inf  # the last GLOBAL_POSITION_INT, with a fix or not
+        self._takeoff_pending: float | None = None  # asked to take off before it was found
 
     # -- telemetry ------------------------------------------------------------------------
 
     def handle(self, message: Any) -> None:
         """Called on the reader thread: queue the message for the control thread."""
-        self.inbox.append(message)
+        self.inbox.append((self.clock(), message))
 
-    def _apply(self, m: Any, now: float) -> None:
+    def _apply(self, m: Any, now: float, arrived: float | None = None) -> None:
+        arrived = now if arrived is None else arrived
         kind = m.get_type()
         component = m.get_srcComponent()
         if kind == "STATUSTEXT":
@@ -163,18 +188,37 @@ class MavlinkVehicle(Vehicle):
                 except ValueError as exc:  # not a vehicle gcs can fly: not heard, and said once
                     self._reject("heartbeat", str(exc))
                     return
-            self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self.stage is Stage.FLYING and self.armed and not armed:
+                # Disarmed while gcs flew it: a restart, a crash or a pilot. Not flying, whatever
+                # its last position said.
+                self._restarted(now, "disarmed while flying")
+            self.armed = armed
             self.mode = self.autopilot.mode_name(m)
         elif kind == "GLOBAL_POSITION_INT":
             if abs(m.lat) > 900_000_000 or abs(m.lon) > 1_800_000_000:
                 self._reject("position", f"latitude {m.lat * 1e-7:g}, longitude {m.lon * 1e-7:g} out of range")
                 return
+            if m.time_boot_ms + RESTART_BACKSTEP_MS < self.time_boot_ms:
+                back = f"boot time back from {self.time_boot_ms / 1e3:.1f} s to {m.time_boot_ms / 1e3:.1f} s"
+                self._restarted(now, back)
+            elif m.time_boot_ms < self.time_boot_ms:
+                self.stale += 1  # overtaken by a newer one on the way: not the vehicle's state now
+                return
+            if (m.lat != 0 or m.lon != 0) and not self._plausible_move(m, now):
+                return
             self.time_boot_ms = m.time_boot_ms
+            self._position_stream_at = now
             if m.lat != 0 or m.lon != 0:
                 self.lat, self.lon = m.lat * 1e-7, m.lon * 1e-7
                 self.alt_amsl, self.rel_alt = m.alt * 1e-3, m.relative_alt * 1e-3
                 self.velocity_ned = np.array([m.vx, m.vy, m.vz], dtype=float) * 1e-2
                 self.position_seen = True
+                self.position_heard = now
+                self._position_boot_s = m.time_boot_ms * 1e-3
+                self._arrival_lag.append(arrived - self._position_boot_s)
+                if len(self._arrival_lag) % LAG_EVERY == 1 or len(self._arrival_lag) < LAG_EVERY:
+                    self._typical_lag = float(np.median(self._arrival_lag))
         elif kind == "GPS_RAW_INT":
             self.gps_fix = m.fix_type
         elif kind == "EXTENDED_SYS_STATE":
@@ -187,7 +231,53 @@ class MavlinkVehicle(Vehicle):
                 self.battery = m.battery_remaining / 100.0
         elif kind == "COMMAND_ACK":
             self._acks[m.command] = m.result
+            self._ack_arrived[m.command] = arrived
         self.last_heard = now  # only what was accepted keeps the link alive
+
+    def _plausible_move(self, m: Any, now: float) -> bool:
+        """A position no vehicle could have flown to since the last one (a GPS glitch, a bad
+        EKF reset) is rejected; if the vehicle keeps reporting the new place for JUMP_ACCEPT_S
+        it is believed (an EKF that re-anchored is the vehicle's own truth), and said."""
+        if not self.position_seen:
+            return True
+        lat, lon = m.lat * 1e-7, m.lon * 1e-7
+        north = (lat - self.lat) * METRES_PER_DEGREE
+        east = (lon - self.lon) * METRES_PER_DEGREE * math.cos(math.radians(lat))
+        up = m.relative_alt * 1e-3 - self.rel_alt
+        elapsed = max(JUMP_MIN_DT_S, (m.time_boot_ms - self.time_boot_ms) * 1e-3)  # the vehicle's own clock
+        jump = math.sqrt(north * north + east * east + up * up)
+        if jump <= self.plausible_speed * elapsed:
+            self._jump_since = None
+            return True
+        if self._jump_since is None:
+            self._jump_since = now
+        if now - self._jump_since < JUMP_ACCEPT_S:
+            self._reject("jump", f"{jump:.0f} m in {elapsed:.2f} s")
+            return False
+        self._jump_since = None
+        self._events(self.id, "position_jump", f"the position moved {jump:.0f} m and stayed there: believed")
+        return True
+
+    def _restarted(self, now: float, why: str) -> None:
+        """The autopilot restarted (or stopped flying under gcs): forget what it was, ask for its
+        streams again, and let the lifecycle find it anew (on the ground, or in the air)."""
+        self.restarts += 1
+        self._events(self.id, "restarted", why)
+        self.stage = Stage.CONNECTING
+        self._task = None
+        self._hold_stream = False
+        self._handed_over = False
+        self.doing = ""
+        self.armed = False
+        self.mode = ""
+        self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.position_seen = False
+        self._jump_since = None
+        self._arrival_lag.clear()
+        self.gps_fix = 0
+        self.time_boot_ms = 0
+        self._acks.clear()
+        self._streams_requested = False
 
     def _reject(self, what: str, why: str) -> None:
         """Telemetry that cannot be true: dropped, counted, and said once per kind."""
@@ -195,14 +285,38 @@ class MavlinkVehicle(Vehicle):
         if self.rejected[what] == 1:
             self._events(self.id, "telemetry_rejected", f"{what}: {why}")
 
+    def position_lead(self, now: float) -> float:
+        """How far ahead (s) to carry the position held, along its velocity, so that it is as
+        old as a position that came with the typical latency: a link's jitter (and gcs's own
+        tick) then ages every position alike, and the loop sees a constant delay, which a
+        model can plan with, instead of a random one, which it cannot. From the vehicle's own
+        time stamps (time_boot_ms): no clock needs to agree with gcs's.
+
+        Not further, to the present: along a velocity that is the last command (a vehicle with
+        no inertia) that amplifies the commands' noise into the positions; the typical delay
+        itself is the model's to plan with (``controller.latency_s``, model_based's Smith
+        prediction)."""
+        if not self._arrival_lag:
+            return 0.0
+        lead = now - self._typical_lag - self._position_boot_s
+        return min(MAX_LEAD_S, max(-MAX_LEAD_S, lead))
+
     @property
     def position_ok(self) -> bool:
         """A real position solution: GLOBAL_POSITION_INT with a fix (3D GPS or better)."""
         return self.position_seen and self.gps_fix >= 3
 
-    def link_ok(self, now: float) -> bool:
-        """Heard within the link timeout, on a link that is up (a closed TCP link: at once)."""
+    def heard(self, now: float) -> bool:
+        """Something accepted within the link timeout, on a link that is up."""
         return self.link.up and now - self.last_heard <= self.timings.link_timeout_s
+
+    def link_ok(self, now: float) -> bool:
+        """Live: heard, and, once it has had a position, a position within the link timeout. A
+        vehicle that only sends HEARTBEATs (restarted, its streams forgotten) is not flown on a
+        position that is no longer true (a closed TCP link: at once)."""
+        if not self.heard(now):
+            return False
+        return self.stage is Stage.CONNECTING or now - self.position_heard <= self.timings.link_timeout_s
 
     @property
     def on_ground(self) -> bool:
@@ -215,17 +329,22 @@ class MavlinkVehicle(Vehicle):
     def update(self, now: float) -> None:
         """Apply what arrived, then move the current task on (control thread)."""
         while self.inbox:
-            self._apply(self.inbox.popleft(), now)
+            arrived, message = self.inbox.popleft()
+            self._apply(message, now, arrived)
         if self.autopilot is None:
             return
-        ok = self.link_ok(now)
+        ok = self.heard(now)
         if ok and not self._link_was_ok and self._streams_requested:
             # Heard again after a loss (a reconnected link, a restarted autopilot): what it was
             # asked for may be forgotten, so ask again.
             self._streams_requested = False
+        quiet_s = now - max(self._position_stream_at, self._streams_asked_at)
+        if ok and self._streams is None and quiet_s > STREAMS_AGAIN_S:
+            self._streams_requested = False  # heard, but its position stream has stopped: ask again
         self._link_was_ok = ok
         if not self._streams_requested and ok:
             self._streams_requested = True
+            self._streams_asked_at = now
             self._streams = self._request_streams_task()
         if not self.commanded:
             self._streams = _step(self._streams)
@@ -233,8 +352,11 @@ class MavlinkVehicle(Vehicle):
         if self.stage is Stage.CONNECTING and self.position_seen:
             self.stage = Stage.GROUND if self.on_ground else Stage.TAKEOFF
             if self.stage is Stage.TAKEOFF:  # found in the air (gcs restarted): take it over
+                self._takeoff_pending = None
                 self.target_altitude = max(self.rel_alt, 2.0)
                 self._task = self._enter_velocity_mode()
+            elif self._takeoff_pending is not None:
+                self.takeoff(self._takeoff_pending)
         elif self.stage is Stage.FLYING and self._task is None and self.mode != self.autopilot.velocity_mode:
             # Out of velocity control (a failsafe, a pilot): say so, and take it back.
             self._events(self.id, "mode_lost", f"in {self.mode}, not {self.autopilot.velocity_mode}")
@@ -288,7 +410,10 @@ class MavlinkVehicle(Vehicle):
         self._pad = (float(np.hypot(*offset)), float(np.hypot(*relative_velocity)), self.clock())
 
     def takeoff(self, altitude: float) -> None:
-        if self.stage is Stage.GROUND:
+        if self.stage is Stage.CONNECTING:  # not found yet (restarted): once it is, on the ground
+            self._takeoff_pending = altitude
+        elif self.stage is Stage.GROUND:
+            self._takeoff_pending = None
             self.target_altitude = altitude
             self.stage = Stage.TAKEOFF
             self._start(self._takeoff_task(altitude))
@@ -306,9 +431,27 @@ class MavlinkVehicle(Vehicle):
     def hold(self) -> None:
         """Stop in the air (BRAKE, or PX4's Hold): nothing streams after this."""
         self._hold_stream = False
-        if self.stage in (Stage.FLYING, Stage.TAKEOFF, Stage.LANDING) and self.autopilot is not None:
+        if self.autopilot is None:
+            return
+        if self.armed and self._standing():  # armed on the ground (a take-off cut short): disarmed
+            self.stage = Stage.HOLDING
+            self._start(self._disarm_task())
+        elif self.stage in (Stage.FLYING, Stage.TAKEOFF, Stage.LANDING):
             self.stage = Stage.HOLDING
             self._start(self._mode_task(self.autopilot.hold_mode, tries=1))
+
+    def _standing(self) -> bool:
+        """On the ground, by the land detector or, without one, by its altitude."""
+        if self.landed_state == mavlink.MAV_LANDED_STATE_UNDEFINED:
+            return self.rel_alt < GROUND_ALT_M
+        return self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+    def _disarm_task(self) -> Task:
+        try:
+            yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, done=lambda: not self.armed)
+        except CommandFailed:
+            return  # refused (it thinks it flies): left to the operator, as said in the events
+        self.stage = Stage.GROUND
 
     # -- sending ------------------------------------------------------------------------------
 
@@ -364,8 +507,12 @@ class MavlinkVehicle(Vehicle):
         while self.clock() < end:
             yield
 
-    def _command(self, command: int, *params: float) -> Task:
-        """Send a COMMAND_LONG and wait for its ACK; retry with backoff; raise if refused."""
+    def _command(self, command: int, *params: float, done: Callable[[], bool] | None = None) -> Task:
+        """Send a COMMAND_LONG and wait for its ACK; retry with backoff; raise if refused.
+
+        ``done``: what the command's effect looks like in telemetry. Seen, it is as good as the
+        acknowledgement: on a lossy link the ACK is often what is lost, and a resend whose first
+        try was carried out is refused ("Takeoff: already flying")."""
         timeout = self.timings.command_timeout_s
         name = COMMAND_NAMES.get(command, f"command {command}")
         for attempt in range(self.timings.command_retries + 1):
@@ -375,11 +522,17 @@ class MavlinkVehicle(Vehicle):
             while command not in self._acks or self._acks[command] == mavlink.MAV_RESULT_IN_PROGRESS:
                 if self.clock() - sent > timeout:
                     break
+                if done is not None and done():
+                    return
                 yield
             result = self._acks.get(command)
+            if result is not None and attempt == 0:  # one send, one answer: the link's round trip
+                self.round_trips.append(self._ack_arrived.get(command, self.clock()) - sent)
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 return
             if result is not None and result != mavlink.MAV_RESULT_IN_PROGRESS:
+                if done is not None and done():
+                    return
                 reason = self._recent_statustext(sent)
                 detail = f"{name} {RESULT_NAMES.get(result, result)}" + (f": {reason}" if reason else "")
                 self._events(self.id, "command_refused", detail)
@@ -387,6 +540,8 @@ class MavlinkVehicle(Vehicle):
             timeout *= 2.0  # no answer: resend, waiting longer
             if attempt < self.timings.command_retries:
                 self._events(self.id, "command_retry", f"{name}: no acknowledgement, retrying")
+        if done is not None and done():
+            return
         self._events(self.id, "command_timeout", f"{name}: never acknowledged")
         raise CommandFailed(f"{name}: never acknowledged")
 
@@ -398,7 +553,11 @@ class MavlinkVehicle(Vehicle):
         assert self.autopilot is not None
         mode_command = self.autopilot.set_mode(mode)
         yield from self._command(
-            mavlink.MAV_CMD_DO_SET_MODE, mode_command.param1, mode_command.param2, mode_command.param3
+            mavlink.MAV_CMD_DO_SET_MODE,
+            mode_command.param1,
+            mode_command.param2,
+            mode_command.param3,
+            done=lambda: self.mode == mode,
         )
         yield from self._wait_until(lambda: self.mode == mode, timeout=3.0)
 
@@ -447,7 +606,7 @@ class MavlinkVehicle(Vehicle):
         param7 = ap.takeoff_altitude_param(altitude, home_amsl)
         self.doing = "take-off"
         yield from self._until_done(
-            lambda: self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, lat, lon, param7)
+            lambda: self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, lat, lon, param7, done=self._climbing)
         )
         self.doing = f"the climb to {altitude:.0f} m"
         yield from self._wait_until(lambda: self.rel_alt >= altitude - 0.5)
@@ -466,8 +625,13 @@ class MavlinkVehicle(Vehicle):
         self.doing = ""
         self.stage = Stage.FLYING
 
+    def _climbing(self) -> bool:
+        """Armed and leaving the ground: a take-off under way."""
+        rising = self.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
+        return self.armed and (rising or self.rel_alt > 0.5)
+
     def _arm(self) -> Task:
-        yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, done=lambda: self.armed)
         yield from self._wait_until(lambda: self.armed, timeout=3.0)
 
     def _descent_vz(self) -> float:
