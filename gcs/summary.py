@@ -1,12 +1,13 @@
-"""The run summary of CONTRACT.md, computed from per-tick samples.
+"""The run summary of CONTRACT.md, accumulated from per-tick samples.
 
-A live run appends each tick's samples to a ``RunMetrics``; ``gcs inspect`` fills one from the
-arrays read back from a recording. Both compute the summary with the same vectorised function,
-``summarize``, so they print the same numbers.
+A live run feeds each tick's samples to a ``RunMetrics``, which keeps running figures, not the
+samples: its memory does not grow with the run (a watch of hours, docs/reliability.md).
+``gcs inspect`` feeds it the ticks read back from a recording, so both print the same numbers.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -31,20 +32,6 @@ def min_pairwise_distance(points: NDArray[np.float64]) -> float:
         return float(np.sqrt(np.min(gap[:, 0] ** 2 + gap[:, 1] ** 2)))
     distance, _ = cKDTree(points).query(points, k=2)
     return float(distance[:, 1].min())
-
-
-def min_covering_separation(position: NDArray[np.float64], covering: NDArray[np.bool_]) -> float:
-    """Smallest horizontal distance between two covering UAVs over all ticks: (ticks, n, 2)."""
-    n = position.shape[1] if position.ndim == 3 else 0
-    if n < 2 or position.shape[0] == 0:
-        return float("inf")
-    if n <= 64:
-        i, j = _pairs(n)
-        gap = position[:, i, :] - position[:, j, :]
-        d2 = np.where(covering[:, i] & covering[:, j], gap[..., 0] ** 2 + gap[..., 1] ** 2, np.inf)
-        return float(np.sqrt(d2.min()))
-    rows = np.flatnonzero(covering.sum(axis=1) >= 2)
-    return min((min_pairwise_distance(position[r][covering[r]]) for r in rows), default=float("inf"))
 
 
 @dataclass(frozen=True)
@@ -76,19 +63,18 @@ def transit_time_s(events: list[dict[str, Any]]) -> float | None:
     return sum(legs) / cycles if cycles >= 1 else None
 
 
-def battery_summary(run: RunArrays, events: list[dict[str, Any]], base: dict[str, Any] | None) -> dict[str, Any]:
+def battery_summary(
+    min_soc_airborne: float | None, n: int, events: list[dict[str, Any]], base: dict[str, Any] | None
+) -> dict[str, Any]:
     """Lowest charge in the air, and the covering bound of the fleet's batteries and pads."""
-    airborne_soc = np.where(run.airborne, run.soc, np.nan)
-    low = float(np.nanmin(airborne_soc)) if np.isfinite(airborne_soc).any() else None
     critical = sum(1 for e in events if e["kind"] == "battery_critical")
-    out: dict[str, Any] = {"min_soc_airborne": low, "critical": critical}
+    out: dict[str, Any] = {"min_soc_airborne": min_soc_airborne, "critical": critical}
     if base:
         from gcs.battery.energy import covering_bound
 
         flight = base["capacity_wh"] * 3600.0 * (1.0 - base["reserve"]) / base["hover_w"]
         charge = base["swap_time_s"] if base.get("swap_time_s") else (1.0 - base["reserve"]) * base["charge_time_s"]
         transit = transit_time_s(events)
-        n = run.covering.shape[1] if run.covering.ndim == 2 else 0
         out["policy"] = base["policy"]
         out["bound"] = {
             "flight_s": round(flight, 3),
@@ -100,117 +86,43 @@ def battery_summary(run: RunArrays, events: list[dict[str, Any]], base: dict[str
     return out
 
 
-def settled_mask(t: NDArray[np.float64], covering: NDArray[np.bool_], settle_s: float) -> NDArray[np.bool_]:
-    """Ticks at least settle_s after the start and after every change of the covering set."""
-    if t.size == 0:
-        return np.zeros(0, dtype=bool)
-    changed = np.zeros(t.size, dtype=bool)
-    changed[0] = True
-    changed[1:] = np.any(covering[1:] != covering[:-1], axis=1)
-    last_change = np.maximum.accumulate(np.where(changed, t, -np.inf))
-    return t - last_change >= settle_s - 1e-9
-
-
-def first_arrivals(t: NDArray[np.float64], error: NDArray[np.float64], arrival_m: float) -> NDArray[np.float64]:
-    """When each UAV first came within ``arrival_m`` of its centroid (n,); NaN: it never did."""
-    close = np.nan_to_num(error, nan=np.inf) <= arrival_m
-    first = np.argmax(close, axis=0) if close.size else np.zeros(error.shape[1] if error.ndim == 2 else 0, int)
-    return np.where(close.any(axis=0), t[first] if t.size else np.nan, np.nan)
-
-
-def arrived_mask(t: NDArray[np.float64], error: NDArray[np.float64], arrival_m: float) -> NDArray[np.bool_]:
-    """(ticks, n): from each UAV's first arrival on. Before it, a UAV is on its way from wherever
-    it started (SITL: its home, maybe far away), which says nothing of how well it tracks; a UAV
-    that never arrives is never left out."""
-    arrived = first_arrivals(t, error, arrival_m)
-    return t[:, None] >= np.nan_to_num(arrived, nan=-np.inf)[None, :]
-
-
-def skipped_in(t: NDArray[np.float64], dt: float) -> int:
-    """Ticks missing between the recorded ones (a loop that skipped ticks to stay on time)."""
-    if t.size < 2:
-        return 0
-    gaps = np.rint(np.diff(np.sort(t)) / dt).astype(np.int64) - 1
-    return int(gaps[gaps > 0].sum())
-
-
-def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, **meta: Any) -> dict[str, Any]:
-    """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall time,
-    and the loop's pacing (late_ticks, skipped_ticks).
-
-    Settled: every tick at least settle_s after the start and after every change of the covering
-    set, and for each UAV after its first arrival (within ``arrival_m`` of its centroid)."""
-    ticks = run.t.size
-    if ticks == 0:  # stopped before the mission began: every per-tick array is empty
-        n = int(meta.get("uavs") or 0)
-        empty_b, empty_f = np.zeros((0, n), dtype=bool), np.zeros((0, n))
-        run = RunArrays(run.t, empty_b, empty_b, empty_f, np.zeros((0, n, 2)), empty_f, empty_b, np.zeros(0), empty_f)
-    err = np.where(run.covering, run.error, np.nan)
-    settled = settled_mask(run.t, run.covering, settle_s)[:, None] & arrived_mask(run.t, err, arrival_m)
-    arrivals = first_arrivals(run.t, err, arrival_m)
-    settled_err = err[settled]
-    settled_err = settled_err[np.isfinite(settled_err)]
-    final = err[-1][np.isfinite(err[-1])] if ticks else np.zeros(0)
-
-    separation = min_covering_separation(run.position, run.covering)
-
-    def counts(values: NDArray[np.int_]) -> dict[str, float | None]:
-        if not values.size:  # no tick: not "none of them", but nothing known
-            return {"min": None, "max": None, "mean": None}
-        return {"min": int(values.min()), "max": int(values.max()), "mean": round(float(values.mean()), 4)}
-
-    outside_ticks = int(np.sum(np.any(run.covering & ~run.inside, axis=1))) if ticks else 0
-    out: dict[str, Any] = {
-        "mode": meta.get("mode"),
-        "controller": meta.get("controller"),
-        "sim_time_s": round(float(run.t[-1] - run.t[0] + dt), 6) if ticks else 0.0,
-        "wall_time_s": round(float(meta.get("wall_time_s", 0.0)), 3),
-        "ticks": int(ticks),
-        "uavs": meta.get("uavs"),
-        "events": meta.get("events", []),
-        "tracking_error_m": {
-            "final_max": float(final.max()) if final.size else None,  # None: nobody covered at the end
-            "settled_max": float(settled_err.max()) if settled_err.size else None,
-            "settled_rms": float(np.sqrt(np.mean(settled_err**2))) if settled_err.size else None,
-            # when the last UAV first arrived at its centroid (None: some never did)
-            "first_arrival_s": (
-                round(float(arrivals.max()), 6) if arrivals.size and np.isfinite(arrivals).all() else None
-            ),
-        },
-        "airborne": counts(run.airborne.sum(axis=1)),
-        "covering": counts(run.covering.sum(axis=1)),
-        "coverage_cost": {
-            "mean": float(run.coverage_cost.mean()) if ticks else None,
-            "final": float(run.coverage_cost[-1]) if ticks else None,
-        },
-        "min_separation_m": None if separation == float("inf") else separation,
-        "max_command_speed_mps": float(run.command_speed.max()) if run.command_speed.size else None,
-        "time_outside_region_s": round(outside_ticks * dt, 6),
-        # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
-        # late, and ticks skipped because the loop was more than a period behind. Not given (a
-        # summary recomputed from a recording's ticks): None for the first, the gaps in t for the second.
-        "late_ticks": None if meta.get("late_ticks") is None else int(meta["late_ticks"]),
-        "skipped_ticks": int(meta["skipped_ticks"]) if meta.get("skipped_ticks") is not None else skipped_in(run.t, dt),
-        "battery": battery_summary(run, meta.get("events", []), meta.get("battery_base")),
-        "rrd": meta.get("rrd"),
-    }
-    if meta.get("interrupted"):
-        out["interrupted"] = True
-    return out
-
-
 @dataclass
 class RunMetrics:
-    """Collects a live run's samples tick by tick (cheap appends) for ``summarize``."""
+    """The summary's figures, accumulated tick by tick in memory that does not grow with the run
+    (O(UAVs)): a live run feeds it as it flies, ``gcs inspect`` the ticks read back from a
+    recording, so both print the same numbers from the same arithmetic.
+
+    Settled errors: every tick at least settle_s after the start and after every change of the
+    covering set, and for each UAV from its first arrival (within ``arrival_m`` of its
+    centroid) on; a UAV that never arrives is never left out, so its settled errors are held
+    aside (per UAV) until it arrives, when they are dropped, or the run ends, when they count."""
 
     settle_s: float
     dt: float
     arrival_m: float = 5.0
-    _rows: dict[str, list[Any]] = field(default_factory=lambda: {name: [] for name in RunArrays.__dataclass_fields__})
-
-    @property
-    def ticks(self) -> int:
-        return len(self._rows["t"])
+    ticks: int = 0
+    _t0: float = 0.0
+    _t_last: float = 0.0
+    _gaps: int = 0
+    _covering: NDArray[np.bool_] | None = None
+    _last_change: float = -math.inf
+    _arrival: NDArray[np.float64] | None = None  # (n,) first arrival, NaN: not yet
+    _sq: float = 0.0  # sum of squared settled errors (of arrived UAVs), their count and largest
+    _count: int = 0
+    _max: float = -math.inf
+    _held_sq: NDArray[np.float64] | None = None  # (n,) the same, of UAVs not arrived yet
+    _held_count: NDArray[np.int64] | None = None
+    _held_max: NDArray[np.float64] | None = None
+    _final: float | None = None
+    _separation: float = math.inf
+    _airborne: list[float] = field(default_factory=lambda: [math.inf, -math.inf, 0.0])  # min, max, sum
+    _cover: list[float] = field(default_factory=lambda: [math.inf, -math.inf, 0.0])
+    _cost_sum: float = 0.0
+    _cost_last: float = 0.0
+    _command_max: float = -math.inf
+    _outside: int = 0
+    _low_soc: float = math.inf
+    _n: int = 0
 
     def add(
         self,
@@ -224,19 +136,131 @@ class RunMetrics:
         coverage_cost: float,
         soc: NDArray[np.float64],
     ) -> None:
-        rows = self._rows
-        rows["t"].append(t)
-        rows["covering"].append(covering)
-        rows["airborne"].append(airborne)
-        rows["error"].append(error)
-        rows["position"].append(position)
-        rows["command_speed"].append(command_speed)
-        rows["inside"].append(inside)
-        rows["coverage_cost"].append(coverage_cost)
-        rows["soc"].append(soc)
+        covering = np.asarray(covering, dtype=bool)
+        n = covering.size
+        if self.ticks == 0:
+            self._t0, self._n = t, n
+            self._arrival = np.full(n, np.nan)
+            self._held_sq, self._held_count, self._held_max = np.zeros(n), np.zeros(n, np.int64), np.full(n, -np.inf)
+        elif self.dt > 0:
+            self._gaps += max(0, round((t - self._t_last) / self.dt) - 1)
+        if self._covering is None or not np.array_equal(covering, self._covering):
+            self._last_change = t
+        self._covering = covering.copy()
+        self.ticks += 1
+        self._t_last = t
 
-    def arrays(self) -> RunArrays:
-        return RunArrays(**{name: np.array(values) for name, values in self._rows.items()})
+        err = np.where(covering, error, np.nan)
+        arrival = self._arrival
+        assert arrival is not None and self._held_sq is not None
+        assert self._held_count is not None and self._held_max is not None
+        newly = np.isnan(arrival) & (np.nan_to_num(err, nan=np.inf) <= self.arrival_m)
+        if newly.any():  # what they were held for, before they arrived, does not count
+            arrival[newly] = t
+            self._held_sq[newly], self._held_count[newly], self._held_max[newly] = 0.0, 0, -np.inf
+        finite = np.isfinite(err)
+        if t - self._last_change >= self.settle_s - 1e-9:
+            counted = finite & ~np.isnan(arrival)
+            values = err[counted]
+            if values.size:
+                self._sq += float(np.dot(values, values))
+                self._count += int(values.size)
+                self._max = max(self._max, float(values.max()))
+            held = finite & np.isnan(arrival)
+            if held.any():
+                self._held_sq[held] += err[held] ** 2
+                self._held_count[held] += 1
+                self._held_max[held] = np.maximum(self._held_max[held], err[held])
+        self._final = float(err[finite].max()) if finite.any() else None
+
+        if n >= 2 and int(covering.sum()) >= 2:
+            self._separation = min(self._separation, min_pairwise_distance(np.asarray(position)[covering]))
+        for counts, value in ((self._airborne, float(np.sum(airborne))), (self._cover, float(covering.sum()))):
+            counts[0], counts[1], counts[2] = min(counts[0], value), max(counts[1], value), counts[2] + value
+        self._cost_sum += float(coverage_cost)
+        self._cost_last = float(coverage_cost)
+        if np.size(command_speed):
+            self._command_max = max(self._command_max, float(np.max(command_speed)))
+        self._outside += int(np.any(covering & ~np.asarray(inside, dtype=bool)))
+        up = np.asarray(soc, dtype=float)[np.asarray(airborne, dtype=bool)]
+        up = up[np.isfinite(up)]
+        if up.size:
+            self._low_soc = min(self._low_soc, float(up.min()))
 
     def summary(self, **meta: Any) -> dict[str, Any]:
-        return summarize(self.arrays(), self.settle_s, self.dt, self.arrival_m, **meta)
+        """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall
+        time, and the loop's pacing (late_ticks, skipped_ticks)."""
+        ticks = self.ticks
+        sq, count, largest = self._sq, self._count, self._max
+        if ticks and self._held_count is not None and self._held_sq is not None and self._held_max is not None:
+            never = np.isnan(self._arrival) & (self._held_count > 0)  # never arrived: never left out
+            sq += float(self._held_sq[never].sum())
+            count += int(self._held_count[never].sum())
+            if never.any():
+                largest = max(largest, float(self._held_max[never].max()))
+        arrivals = self._arrival if self._arrival is not None else np.zeros(0)
+
+        def counts(c: list[float]) -> dict[str, float | None]:
+            if not ticks:  # no tick: not "none of them", but nothing known
+                return {"min": None, "max": None, "mean": None}
+            return {"min": int(c[0]), "max": int(c[1]), "mean": round(c[2] / ticks, 4)}
+
+        events = meta.get("events", [])
+        out: dict[str, Any] = {
+            "mode": meta.get("mode"),
+            "controller": meta.get("controller"),
+            "sim_time_s": round(self._t_last - self._t0 + self.dt, 6) if ticks else 0.0,
+            "wall_time_s": round(float(meta.get("wall_time_s", 0.0)), 3),
+            "ticks": int(ticks),
+            "uavs": meta.get("uavs"),
+            "events": events,
+            "tracking_error_m": {
+                "final_max": self._final if ticks else None,  # None: nobody covered at the end
+                "settled_max": largest if count else None,
+                "settled_rms": math.sqrt(sq / count) if count else None,
+                # when the last UAV first arrived at its centroid (None: some never did)
+                "first_arrival_s": (
+                    round(float(arrivals.max()), 6) if arrivals.size and np.isfinite(arrivals).all() else None
+                ),
+            },
+            "airborne": counts(self._airborne),
+            "covering": counts(self._cover),
+            "coverage_cost": {
+                "mean": self._cost_sum / ticks if ticks else None,
+                "final": self._cost_last if ticks else None,
+            },
+            "min_separation_m": None if self._separation == math.inf else self._separation,
+            "max_command_speed_mps": self._command_max if self._command_max > -math.inf else None,
+            "time_outside_region_s": round(self._outside * self.dt, 6),
+            # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
+            # late, and ticks skipped because the loop was more than a period behind. Not given (a
+            # summary recomputed from a recording's ticks): None for the first, the gaps in t for the second.
+            "late_ticks": None if meta.get("late_ticks") is None else int(meta["late_ticks"]),
+            "skipped_ticks": int(meta["skipped_ticks"]) if meta.get("skipped_ticks") is not None else self._gaps,
+            "battery": battery_summary(
+                self._low_soc if self._low_soc < math.inf else None, self._n, events, meta.get("battery_base")
+            ),
+            "rrd": meta.get("rrd"),
+        }
+        if meta.get("interrupted"):
+            out["interrupted"] = True
+        return out
+
+
+def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, **meta: Any) -> dict[str, Any]:
+    """The summary of a run's per-tick arrays (``gcs inspect``): fed to ``RunMetrics`` tick by
+    tick, as the live run was, so that the numbers are the same to the last bit."""
+    metrics = RunMetrics(settle_s=settle_s, dt=dt, arrival_m=arrival_m)
+    for k in range(run.t.size):
+        metrics.add(
+            float(run.t[k]),
+            run.covering[k],
+            run.airborne[k],
+            run.error[k],
+            run.position[k],
+            run.command_speed[k],
+            run.inside[k],
+            float(run.coverage_cost[k]),
+            run.soc[k],
+        )
+    return metrics.summary(**meta)

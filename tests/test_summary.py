@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.summary import RunArrays, first_arrivals, summarize
+from gcs.summary import RunArrays, RunMetrics, summarize
 
 
 def run_of(error: np.ndarray, dt: float = 0.1) -> RunArrays:
@@ -38,9 +38,26 @@ def test_a_long_transit_from_a_far_home_is_not_counted_as_settled():
 
 def test_a_uav_that_never_arrives_counts_whole():
     """Nothing to leave out: its errors after settle_s all count (and no arrival time is given)."""
-    t = np.arange(600) * 0.1
     errors = np.column_stack([np.full(600, 0.5), np.full(600, 20.0)])
     summary = summarize(run_of(errors), settle_s=5.0, dt=0.1, arrival_m=5.0)
     assert summary["tracking_error_m"]["settled_max"] == pytest.approx(20.0)
     assert summary["tracking_error_m"]["first_arrival_s"] is None
-    assert np.isnan(first_arrivals(t, errors, 5.0)[1])
+    # 550 settled ticks each (from 5 s on): 0.5 m and 20 m
+    assert summary["tracking_error_m"]["settled_rms"] == pytest.approx(np.sqrt((0.25 + 400.0) / 2))
+
+
+def test_the_summary_keeps_no_sample_of_the_ticks():
+    """A watch of hours: the figures are running ones, whatever the run's length (its memory,
+    measured over 2 h, is in docs/reliability.md)."""
+    import pickle
+
+    metrics = RunMetrics(settle_s=1.0, dt=0.1)
+    sizes = []
+    n, rng = 8, np.random.default_rng(0)
+    for k in range(2000):
+        up, half = np.ones(n, bool), np.full(n, 0.3)
+        metrics.add(k * 0.1, up, up, half, rng.random((n, 2)), np.ones(n), up, 1.0, np.ones(n))
+        if k in (100, 1999):
+            sizes.append(len(pickle.dumps(metrics)))
+    assert sizes[1] <= sizes[0] + 64  # (counters pickle a byte or two longer as they grow)
+    assert metrics.summary()["tracking_error_m"]["settled_rms"] == pytest.approx(0.3)
