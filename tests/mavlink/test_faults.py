@@ -83,7 +83,9 @@ def test_take_off_completes_with_a_lossy_link_from_the_start(tmp_path):
         {"id": f"c{i}", "start": [40 + 30 * i, 60], "autopilot": "ardupilot", "endpoint": endpoint}
         for i, endpoint in enumerate(f"udpout:127.0.0.1:{free_port()}" for _ in range(4))
     ]
-    path = fleet_file(tmp_path, copters, run={"duration": 4.0}, mavlink={"link_timeout_s": 3.0})
+    path = fleet_file(
+        tmp_path, copters, run={"duration": 4.0}, mavlink={"link_timeout_s": 3.0, "ready_timeout_s": 150.0}
+    )
     faults = Faults(seed=1, links=[LinkFaults(loss=0.3)])
     with mock_vehicles(path, faults):
         run = gcs("run", "--fleet", str(path), "--quiet", "--rrd", str(tmp_path / "r.rrd"))

@@ -58,6 +58,7 @@ STREAMS: dict[int, float | None] = {
 }
 
 
+PAD_PATIENCE_S = 5.0  # over the pad this long, never still against it: LAND takes over anyway
 HANDOVER_SPEED_MPS = 0.5  # at most this fast relative to the pad when LAND takes over (and "still")
 GROUND_ALT_M = 0.3  # relative altitude under which a landing UAV is on the ground
 STILL_ON_GROUND_S = 5.0  # still on the ground in LAND this long, not declared landed: gcs disarms it
@@ -659,9 +660,22 @@ class MavlinkVehicle(Vehicle):
         # Descend under gcs's control, tracking the USV, to the hand-over height; hold there until
         # over the pad and moving with it: ArduCopter does not declare a landing that touched down
         # while its position controller still asked for a lean (the brake of a moving copter).
+        # A UAV that stays over the pad for PAD_PATIENCE_S without ever being still against it (a
+        # wind it does not cancel turns it about the pad; a late link's velocity carries its
+        # jitter) is handed over anyway: waiting longer does not make it still, and gcs's own
+        # land detector below disarms it once it sits on the deck.
         self._handed_over = False
         self.doing = "the descent onto the pad"
-        while not (self.rel_alt <= self.timings.final_descent_m + 0.3 and self._over_pad_and_still()):
+        over_since: float | None = None
+        while True:
+            low = self.rel_alt <= self.timings.final_descent_m + 0.3
+            if low and self._over_pad_and_still():
+                break
+            over = low and self.clock() - self._pad[2] <= 1.0 and self._pad[0] <= self.timings.land_radius
+            over_since = (over_since if over_since is not None else self.clock()) if over else None
+            if over_since is not None and self.clock() - over_since >= PAD_PATIENCE_S:
+                self._events(self.id, "handed_over_moving", f"over the pad {PAD_PATIENCE_S:.0f} s, never still on it")
+                break
             if self.clock() - self._setpoint_sent_at > 0.1:  # nobody is steering: hold, or straight down
                 self._send_setpoint(np.zeros(2), vz_down=self._descent_vz())
             yield
