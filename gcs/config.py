@@ -56,8 +56,8 @@ MAX_BASIS_FUNCTIONS = 101  # controller.basis.n: 50 harmonics (n = 1e7 took 4 to
 MAX_BASIS_AMPLITUDE = 100.0  # controller.basis.amplitude (the paper's is 1)
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1_000.0  # run.rate_hz: slower, no autopilot holds a setpoint; 1e9 hung
 MAX_DURATION_S = 7 * 24 * 3600.0  # run.duration, a week
-MAX_TICKS = 2_500_000  # run.duration x run.rate_hz: 13.9 h at 50 Hz (the summary keeps ~0.9 KB a tick)
-MAX_UAV_TICKS = 20_000_000  # ticks x UAVs: and ~45 B per UAV a tick, all in memory to the end (~3 GB at most)
+MAX_TICKS = 2_500_000  # run.duration x run.rate_hz: 13.9 h at 50 Hz (the recording grows ~2 KB a tick)
+MAX_UAV_TICKS = 20_000_000  # ticks x UAVs: the recording's size, and rerun-sdk's memory that grows with it
 MIN_REDRAW_S = 0.01  # region.redraw_s
 MAX_REGION_DRAWS = 1_000_000  # run.duration / region.redraw_s: all the vertex velocities are drawn up front
 MAX_REGION_DRAWN_VERTICES = 10_000_000  # draws x vertices (32 bytes each; 1e-7 s took 20 GB)
@@ -563,7 +563,7 @@ def run_length_problem(config: FleetConfig, duration: float) -> tuple[str, str] 
     samples = ticks * len(config.uavs)
     if samples > MAX_UAV_TICKS:
         return "run.duration", (
-            f"{ticks:,} ticks of {len(config.uavs)} UAVs are {samples:,} samples kept for the summary,"
+            f"{ticks:,} ticks of {len(config.uavs)} UAVs are {samples:,} samples recorded,"
             f" more than the limit of {MAX_UAV_TICKS:,}"
         )
     region = config.region

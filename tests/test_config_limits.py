@@ -187,7 +187,7 @@ def test_the_length_of_the_run_is_bounded_in_ticks_and_in_samples(tmp_path):
     uavs = "".join(f"  - {{id: u{i}, start: [{10 + i}, 10]}}\n" for i in range(20))
     path = write(tmp_path, MINIMAL.split("uavs:")[0] + "uavs:\n" + uavs)
     load_fleet(path, ["run.duration=20000", "run.rate_hz=50"])  # 1e6 ticks x 20 UAVs: 2e7, the limit
-    refused(path, ["run.duration=20002", "run.rate_hz=50"], "run.duration", "samples kept for the summary")
+    refused(path, ["run.duration=20002", "run.rate_hz=50"], "run.duration", "samples recorded")
 
 
 def test_redraws_of_the_flood_are_bounded_in_number_and_in_vertices(tmp_path):

@@ -156,3 +156,18 @@ def finish(proc: Gcs, timeout: float = WAIT_S) -> tuple[int, str, str]:
 
 def config_of(path: Path) -> FleetConfig:
     return load_fleet(path)
+
+
+class SendingLink:
+    """A link that keeps what a vehicle sends (unit tests of a MavlinkVehicle, no socket)."""
+
+    up = True
+
+    def __init__(self) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        self.sent: list = []
+        self.encoder = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def send(self, message) -> None:
+        self.sent.append(message)

@@ -13,7 +13,7 @@ from gcs.inspection import inspect_recording
 from gcs.vehicles.mavlink.vehicle import MavlinkVehicle, Stage
 from sim_backend.faults import FaultEvent, Faults
 
-from .env import finish, fleet_file, free_port, gcs, mock_vehicles, wait_for_line
+from .env import SendingLink, finish, fleet_file, free_port, gcs, mock_vehicles, wait_for_line
 
 
 def two_uavs() -> list[dict]:
@@ -61,20 +61,9 @@ def test_a_fleet_that_never_gets_ready_writes_its_summary(tmp_path):
     assert inspect_recording(rrd)["ticks"] == 0
 
 
-class _SendingLink:
-    up = True
-
-    def __init__(self) -> None:
-        self.sent: list = []
-        self.encoder = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
-
-    def send(self, message) -> None:
-        self.sent.append(message)
-
-
 def test_a_vehicle_armed_on_the_ground_is_disarmed_on_exit_not_left_armed():
     """PX4s were left armed on the ground when a run stopped during take-off."""
-    link = _SendingLink()
+    link = SendingLink()
     v = MavlinkVehicle("px4", link, sysid=2, clock=lambda: 0.0)
     beat = mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3)
     v._apply(mavlink.MAVLink(None).decode(bytearray(beat.pack(mavlink.MAVLink(None, 2, 1)))), now=0.0)

@@ -10,6 +10,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.vehicles.mavlink.vehicle import MavlinkVehicle
 
+from .env import SendingLink
+
 
 class _UpLink:
     up = True
@@ -143,7 +145,7 @@ def test_a_take_off_whose_acknowledgement_was_lost_is_not_retried_for_ever():
     """The resend of NAV_TAKEOFF is refused ("Takeoff: already flying"): the climb under way is
     its acknowledgement (with 30 % loss gcs retried until the ready timeout, then exit 1)."""
     v, events, clock = flying_vehicle()
-    v.link = _SendingLink()
+    v.link = SendingLink()
     v.rel_alt = 0.0
     v.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
     task = v._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10, done=v._climbing)
@@ -161,7 +163,7 @@ def test_a_take_off_whose_acknowledgement_was_lost_is_not_retried_for_ever():
 
 def test_a_command_whose_effect_is_seen_needs_no_acknowledgement():
     v, _, clock = flying_vehicle()
-    v.link = _SendingLink()
+    v.link = SendingLink()
     seen = {"armed": False}
     task = v._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, done=lambda: seen["armed"])
     next(task)
@@ -170,14 +172,3 @@ def test_a_command_whose_effect_is_seen_needs_no_acknowledgement():
     with pytest.raises(StopIteration):
         next(task)
     assert len(v.link.sent) == 1
-
-
-class _SendingLink:
-    up = True
-
-    def __init__(self) -> None:
-        self.sent: list = []
-        self.encoder = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
-
-    def send(self, message) -> None:
-        self.sent.append(message)
