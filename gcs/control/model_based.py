@@ -54,7 +54,12 @@ ACCEL_SHARE = 0.9  # of the vehicle's acceleration limit, for the command: a mar
 BRAKE_SHARE = 0.8  # of the feedback's acceleration, for its braking (the rest: the feed-forward's changes)
 MIN_FEEDBACK_SHARE = 0.25  # of the command's acceleration, kept for the feedback whatever the estimate
 FEEDFORWARD_FLOOR = 0.01  # (I - dc/dp)'s regularisation for the feed-forward: only its null direction dropped
-FEEDBACK_FLOOR = 0.2  # and for the feedback: at most 2.5x the error (docs/sitl.md)
+# And for the feedback, which bounds the error's amplification to 1 / (2 floor): 2.5x for a
+# command whose acceleration is limited (docs/sitl.md: more leaves the autopilot's linear range),
+# 10x for a vehicle with none, whose model holds at any size (the paper's case, also through
+# delayed links: 0.29 m of steady error at 0.2, 0.019 m at 0.05, docs/reliability.md).
+FEEDBACK_FLOOR = 0.2
+LINEAR_FEEDBACK_FLOOR = 0.05
 STABLE_KDT = 0.8  # k dt of the discrete loop with an ideal vehicle (stable below 2; the paper's 40 at 50 Hz)
 IMPLAUSIBLE_SPEEDS = 3.0  # a residual beyond this many times max_speed is a jump of the position
 MEMORY_PERIODS = 2.0  # the least squares' memory, in basis periods
@@ -283,11 +288,12 @@ class ModelBasedController:
         # paper's k = 40 at 50 Hz is k dt = 0.8 already: there e stays as it is); and it is a
         # linearisation, so it is blended back to e as the error grows to ``coupling_m``.
         travel = e
-        coupled = gain * dt / (2.0 * FEEDBACK_FLOOR) <= STABLE_KDT
+        floor = FEEDBACK_FLOOR if np.isfinite(accel).any() else LINEAR_FEEDBACK_FLOOR  # one solve for all
+        coupled = gain * dt / (2.0 * floor) <= STABLE_KDT
         if centroid_motion is not None and coupled.any():
             size = np.hypot(e[:, 0], e[:, 1])
             near = (np.clip(1.0 - size / self.coupling_m, 0.0, 1.0) * coupled)[:, None]
-            travel = near * centroid_feedforward(centroid_motion, e, FEEDBACK_FLOOR) + (1.0 - near) * e
+            travel = near * centroid_feedforward(centroid_motion, e, floor) + (1.0 - near) * e
         # The feedback gets the acceleration the open loop leaves (what the cancellation of the
         # estimate needs at most, ``_cancel_accel``), and brakes within it: a sqrt curve steeper
         # than the rate limit lets it follow would overshoot, and a rate-limited loop limit-cycles.

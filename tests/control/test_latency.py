@@ -38,6 +38,13 @@ def test_a_gain_the_round_trip_cannot_take_is_said_with_what_to_do():
 def test_model_based_is_told_when_it_plans_with_the_wrong_delay():
     assert "controller.latency_s: 0.20" in latency_warning("model_based", 80.0, 0.0, 0.2, dt=0.01)
     assert latency_warning("model_based", 4.7, 0.2, 0.21, dt=0.01) is None
+    assert latency_warning("model_based", None, 0.2, 0.21, dt=0.01) is None  # its own gain
+
+
+def test_model_based_is_told_when_a_gain_set_by_hand_counts_on_a_perfect_prediction():
+    """The paper's k = 40 through 0.2 s rang at 60 m/s after every reconfiguration."""
+    text = latency_warning("model_based", 40.0, 0.2, 0.2, dt=0.01)
+    assert text is not None and "k = 40" in text and "leave controller.k unset" in text and "k <= 5" in text
 
 
 def test_a_round_trip_of_a_tick_or_two_is_what_every_link_has():

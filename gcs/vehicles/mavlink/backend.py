@@ -197,7 +197,7 @@ class MavlinkBackend(Backend):
     def start_mission(self) -> None:
         self._t0 = self.clock()
         c = self.config.controller
-        k = c.k if c.k is not None else PAPER_GAIN
+        k = c.k if c.k is not None or c.kind == "model_based" else PAPER_GAIN
         warning = latency_warning(c.kind, k, c.latency_s, self.round_trip_s(), 1.0 / self.config.run.rate_hz)
         if warning is not None:
             self._event("", "latency", warning)
