@@ -172,3 +172,67 @@ def test_a_command_whose_effect_is_seen_needs_no_acknowledgement():
     with pytest.raises(StopIteration):
         next(task)
     assert len(v.link.sent) == 1
+
+
+def test_a_position_stream_slower_than_asked_is_asked_for_again():
+    """Under 20 % loss a SET_MESSAGE_INTERVAL and its retries were all lost: the vehicle kept
+    its default rate (a few Hz), and a loop planned for 100 Hz positions through 0.2 s of
+    latency went unstable on it (6.4 m settled rms). A stream that does not come at the rate
+    asked is asked for again; one that does is left alone."""
+    clock, events = _Clock(), []
+    v = MavlinkVehicle(
+        "uav1", SendingLink(), sysid=1, clock=clock, events=lambda *e: events.append(e), telemetry_hz=100.0
+    )
+    beat = wire(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3))
+    v._apply(beat, now=0.0)
+    v._streams_requested, v._streams_asked_at, v.stream_requests = True, 0.0, 1  # asked, ack lost
+    v._link_was_ok = True
+    for tick in range(1, 1001):  # 10 s: positions at 4 Hz, the vehicle's default
+        clock.now = tick * 0.01
+        if tick % 25 == 0:
+            v.inbox.append((clock.now, wire(position(50_000 + tick * 10))))
+            v.inbox.append((clock.now, beat))
+        v.update(clock.now)
+        v._streams = None  # what was asked was never answered (the link loses it)
+    assert v.stream_requests >= 3  # asked again after 3 s, then 6 s, ... while the stream stays slow
+    intervals = [m for m in v.link.sent if m.get_type() == "COMMAND_LONG" and m.command == 511]
+    assert intervals and intervals[-1].param1 == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+    assert intervals[-1].param2 == pytest.approx(1e4)  # 100 Hz
+
+    fast = MavlinkVehicle("uav2", SendingLink(), sysid=1, clock=clock, events=lambda *e: None, telemetry_hz=100.0)
+    fast._apply(beat, now=0.0)
+    fast._streams_requested, fast._streams_asked_at, fast.stream_requests = True, 0.0, 1
+    fast._link_was_ok = True
+    for tick in range(1, 1001):  # at 80 Hz: 100 Hz through 20 % loss, and jitter that reorders pairs
+        clock.now = tick * 0.01
+        if tick % 5 != 0:
+            fast.inbox.append((clock.now, wire(position(50_000 + (tick ^ 1) * 10))))
+        fast.update(clock.now)
+    assert fast.stale > 100  # overtaken positions are not believed, but they are the stream's rate
+    assert fast.stream_requests == 1 and fast.position_rate(clock.now, 3.0) == pytest.approx(80.0, rel=0.05)
+
+
+def _run_stream_request(positions: bool):
+    """The stream request task against a vehicle that acknowledges nothing (every ACK lost),
+    streaming positions at 100 Hz or not at all; what gcs sent."""
+    clock, link = _Clock(), SendingLink()
+    v = MavlinkVehicle("uav1", link, sysid=1, clock=clock, events=lambda *e: None, telemetry_hz=100.0)
+    v._apply(wire(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3)), now=0.0)
+    task = v._request_streams_task()
+    for tick in range(1, 10_000):
+        clock.now = tick * 0.01
+        if positions:
+            v._apply(wire(position(50_000 + tick * 10)), now=clock.now)
+        try:
+            next(task)
+        except StopIteration:
+            break
+    return [m for m in link.sent if m.get_type() == "REQUEST_DATA_STREAM"]
+
+
+def test_a_lost_acknowledgement_of_a_slow_stream_does_not_slow_the_positions():
+    """The legacy fallback (REQUEST_DATA_STREAM, one rate for every stream) was sent at SYS_STATUS's
+    1 Hz when that request's acknowledgements were lost, and took the positions to 1 Hz with it."""
+    assert _run_stream_request(positions=True) == []  # positions at the rate asked: nothing legacy
+    legacy = _run_stream_request(positions=False)  # no position stream: older firmware, perhaps
+    assert len(legacy) == 1 and legacy[0].req_message_rate == 100 and legacy[0].start_stop == 1

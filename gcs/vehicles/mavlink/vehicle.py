@@ -69,9 +69,16 @@ JUMP_ACCEPT_S = 1.0  # a jumped position reported this long is believed (the EKF
 METRES_PER_DEGREE = 111_320.0  # of latitude; enough for a plausibility bound
 LAG_SAMPLES = 255  # positions over which the typical latency is the median
 LAG_EVERY = 16  # ... recomputed every this many
+MAX_RATE_SAMPLES = 4096  # position arrivals kept to measure the stream's rate (over STREAMS_AGAIN_S)
 MAX_LEAD_S = 0.5  # a position is carried along its velocity at most this far (a burst of loss: no further)
 RESTART_BACKSTEP_MS = 2000  # boot time this far back is a restart; less is a late (reordered) message
 STREAMS_AGAIN_S = 3.0  # heard, but no position for this long: ask for the streams again
+# ... or positions at under this share of the rate asked for, over STREAMS_AGAIN_S: the request
+# (or its acknowledgement) was lost and the vehicle streams at its default rate (a few Hz), too
+# old for a loop planned at the rate asked; 20 % loss still delivers 0.8 of it.
+SLOW_STREAM_SHARE = 0.25
+MAX_SLOW_AGAIN_S = 60.0  # a stream that stays slow is asked for again at most this seldom
+STREAM_RETRIES = 1  # resends of a stream request (then the legacy request, and asked again if slow)
 FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
 
 
@@ -159,6 +166,10 @@ class MavlinkVehicle(Vehicle):
         self.restarts = 0
         self._streams_asked_at = -math.inf
         self._position_stream_at = -math.inf  # the last GLOBAL_POSITION_INT, with a fix or not
+        self._position_times: deque[float] = deque(maxlen=MAX_RATE_SAMPLES)  # their arrivals
+        self._rate_checked_at = -math.inf
+        self._slow_again_s = STREAMS_AGAIN_S
+        self.stream_requests = 0  # how often the streams were asked for (a slow one: again)
         self._takeoff_pending: float | None = None  # asked to take off before it was found
 
     # -- telemetry ------------------------------------------------------------------------
@@ -200,6 +211,7 @@ class MavlinkVehicle(Vehicle):
             if abs(m.lat) > 900_000_000 or abs(m.lon) > 1_800_000_000:
                 self._reject("position", f"latitude {m.lat * 1e-7:g}, longitude {m.lon * 1e-7:g} out of range")
                 return
+            self._position_times.append(now)  # the stream's rate: every one that came, in order or not
             if m.time_boot_ms + RESTART_BACKSTEP_MS < self.time_boot_ms:
                 back = f"boot time back from {self.time_boot_ms / 1e3:.1f} s to {m.time_boot_ms / 1e3:.1f} s"
                 self._restarted(now, back)
@@ -342,9 +354,19 @@ class MavlinkVehicle(Vehicle):
         quiet_s = now - max(self._position_stream_at, self._streams_asked_at)
         if ok and self._streams is None and quiet_s > STREAMS_AGAIN_S:
             self._streams_requested = False  # heard, but its position stream has stopped: ask again
+        elif ok and self._streams is None and now - max(self._streams_asked_at, self._rate_checked_at) > 1.0:
+            self._rate_checked_at = now  # once a second is enough for a rate over 3 s
+            slow = self.position_rate(now, STREAMS_AGAIN_S) < SLOW_STREAM_SHARE * self.telemetry_hz
+            if not slow:
+                self._slow_again_s = STREAMS_AGAIN_S
+            elif now - self._streams_asked_at > self._slow_again_s:
+                self._streams_requested = False  # streaming, but not at the rate asked: ask again
+                # ... less and less often, should it be all the link or the vehicle can carry.
+                self._slow_again_s = min(MAX_SLOW_AGAIN_S, 2.0 * self._slow_again_s)
         self._link_was_ok = ok
         if not self._streams_requested and ok:
             self._streams_requested = True
+            self.stream_requests += 1
             self._streams_asked_at = now
             self._streams = self._request_streams_task()
         if not self.commanded:
@@ -508,15 +530,19 @@ class MavlinkVehicle(Vehicle):
         while self.clock() < end:
             yield
 
-    def _command(self, command: int, *params: float, done: Callable[[], bool] | None = None) -> Task:
+    def _command(
+        self, command: int, *params: float, done: Callable[[], bool] | None = None, retries: int | None = None
+    ) -> Task:
         """Send a COMMAND_LONG and wait for its ACK; retry with backoff; raise if refused.
 
         ``done``: what the command's effect looks like in telemetry. Seen, it is as good as the
         acknowledgement: on a lossy link the ACK is often what is lost, and a resend whose first
-        try was carried out is refused ("Takeoff: already flying")."""
+        try was carried out is refused ("Takeoff: already flying"). ``retries``: resends (default
+        the timings')."""
         timeout = self.timings.command_timeout_s
         name = COMMAND_NAMES.get(command, f"command {command}")
-        for attempt in range(self.timings.command_retries + 1):
+        retries = self.timings.command_retries if retries is None else retries
+        for attempt in range(retries + 1):
             self._acks.pop(command, None)
             sent = self.clock()
             self._send_command(command, *params)
@@ -539,7 +565,7 @@ class MavlinkVehicle(Vehicle):
                 self._events(self.id, "command_refused", detail)
                 raise CommandFailed(detail)
             timeout *= 2.0  # no answer: resend, waiting longer
-            if attempt < self.timings.command_retries:
+            if attempt < retries:
                 self._events(self.id, "command_retry", f"{name}: no acknowledgement, retrying")
         if done is not None and done():
             return
@@ -579,18 +605,38 @@ class MavlinkVehicle(Vehicle):
             except CommandFailed:
                 yield from self._sleep(self.timings.retry_after_s)
 
+    def position_rate(self, now: float, window_s: float) -> float:
+        """GLOBAL_POSITION_INT arrivals per second over the last ``window_s`` (Hz)."""
+        since = now - window_s
+        return sum(1 for t in self._position_times if t > since) / window_s
+
     def _request_streams_task(self) -> Task:
+        """Ask for each stream once, with one resend: a request whose answers are all lost is asked
+        again by ``update`` (the position stream not at the rate asked), sooner than a command's
+        full backoff would (15 s). The position stream's effect is its rate: seen, it is done."""
+
+        def positions_streaming() -> bool:  # half the rate asked, over the last second
+            return self.position_rate(self.clock(), 1.0) >= 2.0 * SLOW_STREAM_SHARE * self.telemetry_hz
+
+        position_failed = False
         for message_id, rate in STREAMS.items():
             hz = self.telemetry_hz if rate is None else rate
+            done = positions_streaming if message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT else None
             try:
-                yield from self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), 1e6 / hz)
-            except CommandFailed:
-                # Older firmware: the legacy stream request (no acknowledgement to wait for).
-                self.link.send(
-                    self.link.encoder.request_data_stream_encode(
-                        self.sysid, self.compid, mavlink.MAV_DATA_STREAM_ALL, max(1, round(hz)), 1
-                    )
+                yield from self._command(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), 1e6 / hz, done=done, retries=STREAM_RETRIES
                 )
+            except CommandFailed:
+                position_failed |= message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        if position_failed and not positions_streaming():
+            # Older firmware: the legacy request, which has one rate for every stream, so the
+            # position's. Never a slower stream's: REQUEST_DATA_STREAM ALL at 1 Hz (SYS_STATUS's)
+            # also slowed the positions to 1 Hz when only that stream's acknowledgement was lost.
+            self.link.send(
+                self.link.encoder.request_data_stream_encode(
+                    self.sysid, self.compid, mavlink.MAV_DATA_STREAM_ALL, max(1, round(self.telemetry_hz)), 1
+                )
+            )
 
     def _takeoff_task(self, altitude: float) -> Task:
         assert self.autopilot is not None
