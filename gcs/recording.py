@@ -222,6 +222,9 @@ QUEUE_BATCHES = 4  # full buffers waiting for the writer (4 x 2 s of mission) be
 CLOSE_TIMEOUT_S = 120.0  # how long close() waits for the writer to write what is queued
 
 
+FLUSH_GROWTH = 1.0 / 60.0  # a batch of at most this share of the mission so far (up to max_flush_s)
+
+
 class Recorder:
     """Writes a run to ``path`` as a rerun recording, from a writer thread of its own.
 
@@ -245,6 +248,7 @@ class Recorder:
         wait_for_writer: bool = False,
         queue_batches: int = QUEUE_BATCHES,
         flush_every_s: float | None = None,
+        max_flush_s: float | None = None,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -252,6 +256,11 @@ class Recorder:
         self.flush_every = max(1, flush_every)
         # Also by mission time: a loop that skips ticks (over MAVLink) fills a buffer more slowly.
         self.flush_every_s = flush_every_s
+        # Growing to this as the run goes on: rerun keeps an entry per chunk written (about 3 KB,
+        # for the file's footer) in memory until the file is closed, so a long run writes fewer,
+        # larger batches (docs/recording.md).
+        self.max_flush_s = max_flush_s
+        self._flushed_t = -float(info.get("dt", 0.0))  # mission time of the last tick handed over
         self.wait_for_writer = wait_for_writer
         self._buffer = _Buffer()
         self._tick = 0
@@ -314,9 +323,17 @@ class Recorder:
         self._last_t = record.t
         buf = self._buffer
         if len(buf.records) >= self.flush_every or (
-            self.flush_every_s is not None and record.t - buf.t[0] >= self.flush_every_s - 1e-9
+            self.flush_every_s is not None and record.t - self._flushed_t >= self.flush_interval(record.t) - 1e-9
         ):
             self.flush()
+
+    def flush_interval(self, t: float) -> float:
+        """Mission seconds per batch at mission time ``t``: ``flush_every_s``, then a sixtieth of
+        the mission so far, up to ``max_flush_s`` (a 2-hour run: about 400 batches, not 3600)."""
+        assert self.flush_every_s is not None
+        if self.max_flush_s is None:
+            return self.flush_every_s
+        return min(self.max_flush_s, max(self.flush_every_s, t * FLUSH_GROWTH))
 
     def add_events(self, events: Sequence[Event]) -> None:
         """Events that belong to no tick (what was said while the fleet got ready), written with
@@ -325,6 +342,7 @@ class Recorder:
 
     def flush(self) -> None:
         """Hand the buffered ticks to the writer thread (which sends them and flushes the file)."""
+        self._flushed_t = self._last_t  # a batch spans from the last one's end: 100 ticks of 0.02 s are 2 s
         self._hand_over(self.wait_for_writer)
 
     def _hand_over(self, wait: bool, deadline: float | None = None) -> None:

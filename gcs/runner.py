@@ -39,6 +39,8 @@ from gcs.vehicles.base import Backend, PreflightError
 
 # The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose.
 FLUSH_EVERY_S = 2.0
+MAX_FLUSH_S = 30.0  # ... growing to this in a long run (rerun's memory per batch written: docs/recording.md)
+MAX_BATCH_TICKS = 3000  # and never more ticks than this in one batch (its memory)
 
 
 @dataclass(frozen=True)
@@ -213,8 +215,9 @@ def run_fleet(
         rrd,
         info,
         dump_fleet(config),
-        flush_every=max(1, round(FLUSH_EVERY_S / dt)),
+        flush_every=min(MAX_BATCH_TICKS, max(1, round(MAX_FLUSH_S / dt))),
         flush_every_s=FLUSH_EVERY_S,
+        max_flush_s=MAX_FLUSH_S,
         sigma=config.density.sigma,
         viewer=viewer,
         # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real

@@ -55,7 +55,16 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
         "proportional": ([], ["--set", "controller.kind=proportional"]),
         "bad_links": (
             ["--faults", str(faults)],
-            ["--set", "controller.kind=model_based", "--set", f"controller.latency_s={ROUND_TRIP_S}"],
+            # The gains the real-vehicle controller chooses for that latency (the example's k = 40 is
+            # the paper's, for p' = u with no delay: through 0.2 s it rings, and gcs says so).
+            [
+                "--set",
+                "controller.kind=model_based",
+                "--set",
+                f"controller.latency_s={ROUND_TRIP_S}",
+                "--set",
+                "controller.k=null",
+            ],
         ),
     }
     for kind, (sim_args, run_args) in runs.items():
@@ -107,6 +116,6 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     # longer than the mission (the 1 m, 0.5 m/s gate: docs/reliability.md), so one rejoin at least.
     assert bad["covering"]["max"] == 8 and [e["kind"] for e in bad["events"]].count("leave") == 2
     assert [e["kind"] for e in bad["events"]].count("rejoin") >= 1, bad["events"]
-    # Its settled rms is docs/reliability.md's to report (0.18-0.24 m against the fault-free FATII's
-    # 0.07 m; one CI run 2.6 m after a UAV was lost for 50 ms): not yet the issue's 3x, not asserted.
-    assert bad["tracking_error_m"]["settled_rms"] is not None
+    # It converges; its settled rms is docs/reliability.md's to report (0.20-0.33 m over three fault
+    # seeds against the fault-free FATII's 0.07 m: not yet the issue's 3x, so not asserted as that).
+    assert bad["tracking_error_m"]["settled_rms"] < 1.0, bad["tracking_error_m"]
