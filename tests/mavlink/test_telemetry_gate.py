@@ -174,6 +174,34 @@ def test_a_command_whose_effect_is_seen_needs_no_acknowledgement():
     assert len(v.link.sent) == 1
 
 
+def other_streams():
+    """One of each stream gcs asks for besides the positions."""
+    return [
+        wire(mavlink.MAVLink_sys_status_message(0, 0, 0, 500, 12000, -1, 80, 0, 0, 0, 0, 0, 0)),
+        wire(mavlink.MAVLink_battery_status_message(0, 0, 0, 2500, [0] * 10, -1, -1, -1, 80)),
+        wire(mavlink.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 0, 0, 0, 0, 10)),
+        wire(mavlink.MAVLink_extended_sys_state_message(0, mavlink.MAV_LANDED_STATE_IN_AIR)),
+    ]
+
+
+def test_a_stream_that_never_comes_is_asked_for_again():
+    """30 % loss: GPS_RAW_INT's request and its resends were lost, and with no fix gcs waited for
+    one until the ready timeout (the legacy fallback used to cover it, at 2 Hz for every stream)."""
+    clock = _Clock()
+    v = MavlinkVehicle("uav1", SendingLink(), sysid=1, clock=clock, events=lambda *e: None, telemetry_hz=100.0)
+    v._apply(wire(mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 4, 3)), now=0.0)
+    v._streams_requested, v._streams_asked_at, v.stream_requests, v._link_was_ok = True, 0.0, 1, True
+    gps_raw = mavlink.MAVLINK_MSG_ID_GPS_RAW_INT
+    for tick in range(1, 501):  # 5 s: positions and every stream but GPS_RAW_INT
+        clock.now = tick * 0.01
+        v.inbox.append((clock.now, wire(position(50_000 + tick * 10))))
+        if tick % 25 == 0:
+            v.inbox.extend((clock.now, m) for m in other_streams() if m.get_msgId() != gps_raw)
+        v.update(clock.now)
+        v._streams = None  # answered by nobody
+    assert v.stream_requests == 2 and v.gps_fix == 0
+
+
 def test_a_position_stream_slower_than_asked_is_asked_for_again():
     """Under 20 % loss a SET_MESSAGE_INTERVAL and its retries were all lost: the vehicle kept
     its default rate (a few Hz), and a loop planned for 100 Hz positions through 0.2 s of
@@ -207,6 +235,8 @@ def test_a_position_stream_slower_than_asked_is_asked_for_again():
         clock.now = tick * 0.01
         if tick % 5 != 0:
             fast.inbox.append((clock.now, wire(position(50_000 + (tick ^ 1) * 10))))
+        if tick % 25 == 0:  # and the other streams, at 4 Hz
+            fast.inbox.extend((clock.now, message) for message in other_streams())
         fast.update(clock.now)
     assert fast.stale > 100  # overtaken positions are not believed, but they are the stream's rate
     assert fast.stream_requests == 1 and fast.position_rate(clock.now, 3.0) == pytest.approx(80.0, rel=0.05)

@@ -167,6 +167,7 @@ class MavlinkVehicle(Vehicle):
         self._streams_asked_at = -math.inf
         self._position_stream_at = -math.inf  # the last GLOBAL_POSITION_INT, with a fix or not
         self._position_times: deque[float] = deque(maxlen=MAX_RATE_SAMPLES)  # their arrivals
+        self._stream_seen: dict[int, float] = {}  # message id -> when one last came
         self._rate_checked_at = -math.inf
         self._slow_again_s = STREAMS_AGAIN_S
         self.stream_requests = 0  # how often the streams were asked for (a slow one: again)
@@ -191,6 +192,7 @@ class MavlinkVehicle(Vehicle):
             return
         if component != self.compid:
             return
+        self._stream_seen[m.get_msgId()] = now  # a stream asked for has come (believed or not)
         if kind == "HEARTBEAT":
             if m.type == mavlink.MAV_TYPE_GCS:
                 return
@@ -357,6 +359,7 @@ class MavlinkVehicle(Vehicle):
         elif ok and self._streams is None and now - max(self._streams_asked_at, self._rate_checked_at) > 1.0:
             self._rate_checked_at = now  # once a second is enough for a rate over 3 s
             slow = self.position_rate(now, STREAMS_AGAIN_S) < SLOW_STREAM_SHARE * self.telemetry_hz
+            slow |= bool(self._missing_streams(now))
             if not slow:
                 self._slow_again_s = STREAMS_AGAIN_S
             elif now - self._streams_asked_at > self._slow_again_s:
@@ -531,16 +534,21 @@ class MavlinkVehicle(Vehicle):
             yield
 
     def _command(
-        self, command: int, *params: float, done: Callable[[], bool] | None = None, retries: int | None = None
+        self,
+        command: int,
+        *params: float,
+        done: Callable[[], bool] | None = None,
+        retries: int | None = None,
+        what: str | None = None,
     ) -> Task:
         """Send a COMMAND_LONG and wait for its ACK; retry with backoff; raise if refused.
 
         ``done``: what the command's effect looks like in telemetry. Seen, it is as good as the
         acknowledgement: on a lossy link the ACK is often what is lost, and a resend whose first
         try was carried out is refused ("Takeoff: already flying"). ``retries``: resends (default
-        the timings')."""
+        the timings'). ``what``: its name in events (default the command's)."""
         timeout = self.timings.command_timeout_s
-        name = COMMAND_NAMES.get(command, f"command {command}")
+        name = what or COMMAND_NAMES.get(command, f"command {command}")
         retries = self.timings.command_retries if retries is None else retries
         for attempt in range(retries + 1):
             self._acks.pop(command, None)
@@ -605,6 +613,17 @@ class MavlinkVehicle(Vehicle):
             except CommandFailed:
                 yield from self._sleep(self.timings.retry_after_s)
 
+    def _missing_streams(self, now: float) -> list[int]:
+        """The streams asked for that have not come for three of their periods (and 3 s): their
+        request, and its answers, were lost (GPS_RAW_INT: no fix, so no take-off, ever)."""
+        missing = []
+        for message_id, rate in STREAMS.items():
+            hz = self.telemetry_hz if rate is None else rate
+            since = max(self._stream_seen.get(message_id, -math.inf), self._streams_asked_at)
+            if now - since > max(STREAMS_AGAIN_S, 3.0 / hz):
+                missing.append(message_id)
+        return missing
+
     def position_rate(self, now: float, window_s: float) -> float:
         """GLOBAL_POSITION_INT arrivals per second over the last ``window_s`` (Hz)."""
         since = now - window_s
@@ -612,8 +631,9 @@ class MavlinkVehicle(Vehicle):
 
     def _request_streams_task(self) -> Task:
         """Ask for each stream once, with one resend: a request whose answers are all lost is asked
-        again by ``update`` (the position stream not at the rate asked), sooner than a command's
-        full backoff would (15 s). The position stream's effect is its rate: seen, it is done."""
+        again by ``update`` (the position stream not at the rate asked, or a stream that does not
+        come), sooner than a command's full backoff would (15 s). A request's effect is its stream
+        arriving (the positions: at half their rate): seen, it is done, acknowledged or not."""
 
         def positions_streaming() -> bool:  # half the rate asked, over the last second
             return self.position_rate(self.clock(), 1.0) >= 2.0 * SLOW_STREAM_SHARE * self.telemetry_hz
@@ -621,10 +641,20 @@ class MavlinkVehicle(Vehicle):
         position_failed = False
         for message_id, rate in STREAMS.items():
             hz = self.telemetry_hz if rate is None else rate
-            done = positions_streaming if message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT else None
+            asked = self.clock()
+
+            def came(message_id: int = message_id, asked: float = asked) -> bool:  # its effect: it streams
+                return self._stream_seen.get(message_id, -math.inf) > asked
+
+            done = positions_streaming if message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT else came
             try:
                 yield from self._command(
-                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), 1e6 / hz, done=done, retries=STREAM_RETRIES
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    float(message_id),
+                    1e6 / hz,
+                    done=done,
+                    retries=STREAM_RETRIES,
+                    what=f"set message interval ({mavlink.mavlink_map[message_id].msgname})",
                 )
             except CommandFailed:
                 position_failed |= message_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
