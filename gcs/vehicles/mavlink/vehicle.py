@@ -78,7 +78,7 @@ STREAMS_AGAIN_S = 3.0  # heard, but no position for this long: ask for the strea
 # old for a loop planned at the rate asked; 20 % loss still delivers 0.8 of it.
 SLOW_STREAM_SHARE = 0.25
 MAX_SLOW_AGAIN_S = 60.0  # a stream that stays slow is asked for again at most this seldom
-STREAM_RETRIES = 1  # resends of a stream request (then the legacy request, and asked again if slow)
+STREAM_RETRIES = 1  # resends of a stream request (then, if it stays slow or does not come, asked again)
 FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
 
 
