@@ -116,7 +116,7 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     # longer than the mission (the 1 m, 0.5 m/s gate: docs/reliability.md), so one rejoin at least.
     assert bad["covering"]["max"] == 8 and [e["kind"] for e in bad["events"]].count("leave") == 2
     assert [e["kind"] for e in bad["events"]].count("rejoin") >= 1, bad["events"]
-    # It converges; its settled rms is docs/reliability.md's to report (0.14-0.33 m over six fault
-    # seeds, median 0.18 m, against the fault-free FATII's 0.07 m: not always within the 3x,
-    # so not asserted as that).
+    # It converges; its settled rms is docs/reliability.md's to report (0.15-0.20 m over six fault
+    # seeds against the fault-free FATII's 0.07 m: within the 3x with little to spare, so the
+    # test asserts convergence, not that bar).
     assert bad["tracking_error_m"]["settled_rms"] < 1.0, bad["tracking_error_m"]
