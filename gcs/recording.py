@@ -218,7 +218,7 @@ class RecordingWriteError(Exception):
     """The writer thread failed, or did not finish: the recording lacks what it had not written."""
 
 
-QUEUE_BATCHES = 4  # full buffers waiting for the writer (4 x 2 s of mission) before one is dropped
+QUEUE_BATCHES = 4  # full buffers waiting for the writer (4 x 2 to 30 s of mission) before one is dropped
 CLOSE_TIMEOUT_S = 120.0  # how long close() waits for the writer to write what is queued
 
 
@@ -229,7 +229,7 @@ class Recorder:
     """Writes a run to ``path`` as a rerun recording, from a writer thread of its own.
 
     ``add_tick`` (the control loop) only appends to a buffer and hands it to the writer every
-    ``flush_every`` ticks (or ``flush_every_s`` of mission time, whichever comes first).
+    ``flush_every`` ticks (or ``flush_interval`` of mission time, whichever comes first).
     A buffer that finds the queue full is dropped whole and counted (``dropped_ticks``): a loop
     paced by the wall clock must not wait. ``wait_for_writer``: the loop waits instead until each
     buffer is written, as where time is simulated: waiting costs only wall time there, nothing is
@@ -256,7 +256,7 @@ class Recorder:
         self.flush_every = max(1, flush_every)
         # Also by mission time: a loop that skips ticks (over MAVLink) fills a buffer more slowly.
         self.flush_every_s = flush_every_s
-        # Growing to this as the run goes on: rerun keeps an entry per chunk written (about 3 KB,
+        # Growing to this as the run goes on: rerun keeps an entry per chunk written (a few KB,
         # for the file's footer) in memory until the file is closed, so a long run writes fewer,
         # larger batches (docs/recording.md).
         self.max_flush_s = max_flush_s

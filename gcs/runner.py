@@ -37,7 +37,8 @@ from gcs.regions import build_region
 from gcs.summary import RunMetrics
 from gcs.vehicles.base import Backend, PreflightError
 
-# The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose.
+# The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose,
+# for the first two minutes; then a sixtieth of the mission so far, up to MAX_FLUSH_S.
 FLUSH_EVERY_S = 2.0
 MAX_FLUSH_S = 30.0  # ... growing to this in a long run (rerun's memory per batch written: docs/recording.md)
 MAX_BATCH_TICKS = 3000  # and never more ticks than this in one batch (its memory)
