@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gcs.config import load_fleet
 from gcs.fleet import TickRecord
 from gcs.runner import RunOptions, run_fleet
@@ -31,6 +33,16 @@ def rss_mib() -> float:
     except OSError:
         pass
     return float("nan")
+
+
+def rss_slope_mib_per_h(samples: list[dict[str, float]], from_t_s: float) -> float | None:
+    """The least-squares slope of RSS over mission time from ``from_t_s`` on, MiB per hour of
+    mission: what a longer run would add (None with fewer than three samples there)."""
+    late = [(s["t_s"], s["rss_mib"]) for s in samples if s["t_s"] >= from_t_s]
+    if len(late) < 3:
+        return None
+    t, rss = np.array(late).T
+    return round(float(np.polyfit(t / 3600.0, rss, 1)[0]), 2)
 
 
 def bench_soak(fleet: Path, hours: float, every_s: float, overrides: list[str], json_out: Path | None) -> int:
@@ -62,6 +74,7 @@ def bench_soak(fleet: Path, hours: float, every_s: float, overrides: list[str], 
         "recording_mib": round(size / 2**20, 2),
         "rss_mib": samples,
         "rss_growth_after_10_min_mib": round(max(after_warm) - min(after_warm), 2) if after_warm else None,
+        "rss_slope_second_half_mib_per_h": rss_slope_mib_per_h(samples, hours * 1800.0),
         "tracking_error_m": summary["tracking_error_m"],
         "covering": summary["covering"],
         "battery": {k: summary["battery"].get(k) for k in ("policy", "min_soc_airborne", "critical")},
@@ -69,7 +82,8 @@ def bench_soak(fleet: Path, hours: float, every_s: float, overrides: list[str], 
     print(
         f"gcs bench soak: {hours:g} h of mission in {summary['wall_time_s']:.0f} s,"
         f" RSS {samples[0]['rss_mib']:.0f} -> {samples[-1]['rss_mib']:.0f} MiB"
-        f" (from 10 min on: {result['rss_growth_after_10_min_mib']} MiB of growth),"
+        f" (from 10 min on: {result['rss_growth_after_10_min_mib']} MiB of growth;"
+        f" over the second half: {result['rss_slope_second_half_mib_per_h']} MiB/h),"
         f" recording {result['recording_mib']} MiB"
     )
     if json_out is not None:

@@ -256,9 +256,8 @@ class Recorder:
         self.flush_every = max(1, flush_every)
         # Also by mission time: a loop that skips ticks (over MAVLink) fills a buffer more slowly.
         self.flush_every_s = flush_every_s
-        # Growing to this as the run goes on: rerun keeps an entry per chunk written (a few KB,
-        # for the file's footer) in memory until the file is closed, so a long run writes fewer,
-        # larger batches (docs/recording.md).
+        # Growing to this as the run goes on: fewer, larger chunks in a long run's file, which
+        # reads faster and takes a smaller footer (docs/recording.md).
         self.max_flush_s = max_flush_s
         self._flushed_t = -float(info.get("dt", 0.0))  # mission time of the last tick handed over
         self.wait_for_writer = wait_for_writer
@@ -269,6 +268,7 @@ class Recorder:
         self.dropped_ticks = 0  # ticks of whole batches dropped because the writer was behind
         self.dropped_batches = 0
         self.dropped_event: Event | None = None  # what close() logged about them, if any
+        self.footer_warning: str | None = None  # why close() could not add the file's footer, if so
         self._last_t = 0.0
         self._queue: queue.Queue[_Buffer | None] = queue.Queue(maxsize=max(1, queue_batches))
         self._error: BaseException | None = None  # the writer's first failure, raised by close()
@@ -280,9 +280,11 @@ class Recorder:
         )
         if viewer:  # the file and a live viewer, both
             rr.spawn(connect=False, default_blueprint=run_blueprint(), recording=self.rec)
-            self.rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(), default_blueprint=run_blueprint())
+            self.rec.set_sinks(
+                rr.FileSink(str(self.path), write_footer=False), rr.GrpcSink(), default_blueprint=run_blueprint()
+            )
         else:
-            self.rec.save(self.path, default_blueprint=run_blueprint())
+            self.rec.save(self.path, default_blueprint=run_blueprint(), write_footer=False)
         self.rec.log("run/info", rr.AnyValues(**info, phases=PHASE_NAMES), static=True)
         self.rec.log("run/config", rr.TextDocument(config_yaml, media_type="text/markdown"), static=True)
         # Class id = a UAV's row: its label, and its colour for its cell.
@@ -540,6 +542,8 @@ class Recorder:
         except Exception as exc:
             if self._error is None:
                 raise RecordingWriteError(f"{self.path}: could not finish the recording: {exc}") from exc
+        else:
+            self.footer_warning = add_footer(self.path)
         if self._error is not None:
             raise RecordingWriteError(
                 f"{self.path}: the recording's writer failed ({type(self._error).__name__}: {self._error});"
@@ -599,6 +603,40 @@ def _stream_chunks(path: Path) -> Iterator[Any]:
             repaired.unlink(missing_ok=True)
 
 
+def _rerun_cli(args: Sequence[str], timeout_s: float) -> subprocess.CompletedProcess[str]:
+    """rerun's own command line (the binary of the ``rerun-cli`` package, without importing rerun)."""
+    cmd = [sys.executable, "-m", "rerun_cli", *args]
+    env = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")
+    return subprocess.run(
+        cmd, capture_output=True, text=True, env=env, timeout=timeout_s, check=False, stdin=subprocess.DEVNULL
+    )
+
+
+def add_footer(path: Path) -> str | None:
+    """Give a recording written without a footer its footer (the manifest of its chunks, for
+    random access): ``rerun rrd merge`` into a copy, which replaces the file. None when done,
+    else why not (the file is left as it was: whole, readable, without a footer).
+
+    Why afterwards: rerun's file sink keeps every chunk's manifest entry in memory until the file
+    is closed, so a recording written with its footer grows the process by a few KB per chunk
+    for as long as the run lasts (docs/reliability.md, the soak); this takes them in a child
+    process, for the few seconds it lasts, at the end.
+    """
+    tmp = path.with_name(f".{path.name}.footer.rrd")
+    timeout_s = 60.0 + path.stat().st_size / 2**20  # about 25 MB/s measured; generous
+    try:
+        proc = _rerun_cli(["rrd", "merge", "-o", str(tmp), str(path)], timeout_s)
+        if proc.returncode != 0 or not tmp.is_file() or tmp.stat().st_size == 0:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or [f"exit {proc.returncode}"]
+            return f"rerun rrd merge failed: {tail[0]}"
+        os.replace(tmp, path)
+        return None
+    except (OSError, subprocess.SubprocessError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def _repair_copy(path: Path, error: Exception) -> Path:
     """A readable copy of a recording whose tail was cut mid-message (the writer was killed).
 
@@ -607,9 +645,7 @@ def _repair_copy(path: Path, error: Exception) -> Path:
     fd, name = tempfile.mkstemp(suffix=".rrd")
     os.close(fd)
     out = Path(name)
-    cmd = [sys.executable, "-m", "rerun", "rrd", "merge", "--continue-on-error", "-o", str(out), str(path)]
-    env = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
+    proc = _rerun_cli(["rrd", "merge", "--continue-on-error", "-o", str(out), str(path)], 600.0)
     if proc.returncode != 0 or out.stat().st_size == 0:
         out.unlink(missing_ok=True)
         raise RecordingError(f"{path}: not a readable rerun recording ({error})")
@@ -629,10 +665,10 @@ def read_run(path: str | Path) -> RecordedRun:
         raise RecordingError(f"{path}: no such file")
     info: dict[str, Any] = {}
     end: dict[str, Any] = {}
-    state_parts: dict[str, list[Any]] = {}
+    state_parts: dict[str, list[tuple[NDArray[np.int64], Any]]] = {}
     cost_t: list[NDArray[np.float64]] = []
     cost_v: list[NDArray[np.float64]] = []
-    state_t: list[NDArray[np.float64]] = []
+    state_t: dict[int, float] = {}  # tick -> sim_time
     events: list[tuple[float, Event]] = []
     log_times: list[int] = []
     config = ""
@@ -652,11 +688,15 @@ def read_run(path: str | Path) -> RecordedRun:
         elif entity == "/run/end":
             end = {name: _first(batch.column(name)) for name in names if not name.startswith("rerun.")}
         elif entity == "/fleet/state":
-            state_t.append(_durations_s(batch.column("sim_time")))
+            # Each component with its chunk's ticks: rerun's tools may split them across chunks.
+            ticks = batch.column("tick").cast(pa.int64()).to_numpy(zero_copy_only=False)
+            sim_t = _durations_s(batch.column("sim_time"))
+            for tick, x in zip(ticks.tolist(), sim_t.tolist(), strict=True):
+                state_t[tick] = x
             for name in names:
                 if name.startswith("rerun.") or name in ("sim_time", "tick", "log_time"):
                     continue
-                state_parts.setdefault(name, []).append(batch.column(name))
+                state_parts.setdefault(name, []).append((ticks, batch.column(name)))
         elif entity == "/fleet/coverage_cost":
             cost_t.append(_durations_s(batch.column("sim_time")))
             cost_v.append(batch.column("Scalars:scalars").flatten().to_numpy(zero_copy_only=False))
@@ -675,26 +715,32 @@ def read_run(path: str | Path) -> RecordedRun:
         raise RecordingError(f"{path}: not a gcs run recording (no run/info)")
 
     n = len(info["uavs"])
-    t = np.concatenate(state_t) if state_t else np.zeros(0)
-    order = np.argsort(t, kind="stable")
+    # The ticks every component has (all of them, unless a kill cut a batch), in order.
+    common = set(state_t)
+    for parts in state_parts.values():
+        common &= set(np.concatenate([ticks for ticks, _ in parts]).tolist())
+    tick_order = np.array(sorted(common), dtype=np.int64)
+    t_sorted = np.array([state_t[k] for k in tick_order.tolist()], dtype=float)
     state: dict[str, NDArray[Any]] = {}
-    for name, columns in state_parts.items():
-        flat = np.concatenate([c.flatten().to_numpy(zero_copy_only=False) for c in columns])
-        state[name] = flat.reshape(-1, n)[order]
+    for name, parts in state_parts.items():
+        ticks = np.concatenate([ticks for ticks, _ in parts])
+        rows = np.concatenate([c.flatten().to_numpy(zero_copy_only=False) for _, c in parts]).reshape(-1, n)
+        last = {tick: i for i, tick in enumerate(ticks.tolist())}  # a tick written twice: its last row
+        state[name] = rows[np.array([last[k] for k in tick_order.tolist()], dtype=np.intp)]
     if not state_t:  # stopped before the mission's first tick: a run of no tick, its events kept
         names = ("x", "y", "altitude", "error", "covering", "airborne", "inside", "command_speed", "mass", "soc")
         state = {name: np.zeros((0, n)) for name in (*names, "phase")}
     ct = np.concatenate(cost_t) if cost_t else np.zeros(0)
     cv = np.concatenate(cost_v) if cost_v else np.zeros(0)
-    cost = np.zeros(t.size)
+    cost = np.zeros(t_sorted.size)
     if ct.size:
         lookup = dict(zip(ct.tolist(), cv.tolist(), strict=True))
-        cost = np.array([lookup.get(x, 0.0) for x in t[order].tolist()])
+        cost = np.array([lookup.get(x, 0.0) for x in t_sorted.tolist()])
     span = (max(log_times) - min(log_times)) / 1e9 if log_times else 0.0
     return RecordedRun(
         info=info,
         end=end,
-        t=t[order],
+        t=t_sorted,
         state=state,
         coverage_cost=cost,
         events=[ev for _, ev in sorted(events, key=lambda item: item[0])],
@@ -736,21 +782,27 @@ def read_maps(path: str | Path, times: Sequence[float], run: RecordedRun | None 
         if not rows:
             continue
         columns = {name.split(":")[-1]: batch.column(name) for name in batch.schema.names if ":" in name}
+        # A component at a time: rerun's own tools (``rrd optimize``) may put one entity's
+        # components in different chunks.
+        strips, class_ids, positions = (columns.get(k) for k in ("strips", "class_ids", "positions"))
         for row, frame in rows:
-            if entity == "/map/region":
-                frame.region = [np.asarray(s, dtype=float) for s in columns["strips"][row].as_py() or []]
+            if entity == "/map/region" and strips is not None:
+                frame.region = [np.asarray(s, dtype=float) for s in strips[row].as_py() or []]
             elif entity == "/map/cells":
-                strips = columns["strips"][row].as_py() or []
-                frame.cells = np.asarray(strips, dtype=float).reshape(-1, 2, 2)
-                frame.cell_owner = np.asarray(columns["class_ids"][row].as_py() or [], dtype=np.intp)
+                if strips is not None:
+                    frame.cells = np.asarray(strips[row].as_py() or [], dtype=float).reshape(-1, 2, 2)
+                if class_ids is not None:
+                    frame.cell_owner = np.asarray(class_ids[row].as_py() or [], dtype=np.intp)
             elif entity in ("/map/uavs", "/map/targets", "/map/usv"):
-                xy = np.asarray(columns["positions"][row].as_py() or [], dtype=float).reshape(-1, 2)
+                if entity == "/map/targets" and class_ids is not None:
+                    frame.target_owner = np.asarray(class_ids[row].as_py() or [], dtype=np.intp)
+                if positions is None:
+                    continue
+                xy = np.asarray(positions[row].as_py() or [], dtype=float).reshape(-1, 2)
                 if entity == "/map/uavs":
                     frame.uavs = xy
                 elif entity == "/map/targets":
                     frame.targets = xy
-                    ids = columns.get("class_ids")
-                    frame.target_owner = np.asarray(ids[row].as_py() if ids is not None else [], dtype=np.intp)
                 else:
                     frame.usv = xy[0] if xy.size else frame.usv
     return [wanted[round(t, 6)] for t in picked]

@@ -319,6 +319,12 @@ def run_fleet(
     if recorder.dropped_event is not None:
         events.append(recorder.dropped_event)
         print(f"gcs: warning: the recording: {recorder.dropped_event.detail}", file=sys.stderr)
+    if recorder.footer_warning is not None:  # the file is whole; a viewer opens it more slowly
+        print(
+            f"gcs: warning: the recording has no footer ({recorder.footer_warning});"
+            f" `rerun rrd optimize {rrd} -o OUT.rrd` adds one",
+            file=sys.stderr,
+        )
     summary = metrics.summary(
         mode=backend.mode,
         controller=c.kind,

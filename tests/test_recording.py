@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gcs.config import load_fleet
-from gcs.recording import RecordingError, read_run
+from gcs.recording import RecordingError, _rerun_cli, add_footer, read_maps, read_run
 from gcs.runner import RunOptions, run_fleet
 
 
@@ -65,3 +66,59 @@ def test_a_run_stopped_before_its_first_tick_still_has_a_summary():
         "first_arrival_s": None,
     }
     assert summary["airborne"] == {"min": None, "max": None, "mean": None}  # not known: not zero
+
+
+def test_a_closed_recording_has_its_footer_and_an_open_one_has_none(tmp_path):
+    """Written without rerun's footer (whose manifest grows in memory with every chunk: the soak),
+    then given it at close."""
+    from rerun_bindings import check_for_rrd_footer
+
+    rrd = tmp_path / "open.rrd"
+    seen_open: list[bool] = []
+
+    def on_tick(record) -> None:  # the mock waits for each batch: the file is what it holds now
+        if record.t > 3.0 and not seen_open:
+            seen_open.append(check_for_rrd_footer(str(rrd)))
+            seen_open.append(read_run(rrd).t.size > 0)
+
+    config = load_fleet(Path(__file__).resolve().parents[1] / "fleet.yaml")
+    run_fleet(config, RunOptions(mock=True, duration=4.0, rrd=rrd, quiet=True), out=io.StringIO(), on_tick=on_tick)
+    assert seen_open == [False, True]  # mid-run: no footer, readable up to the last batch
+    assert check_for_rrd_footer(str(rrd))
+    assert read_run(rrd).t.size == 200
+    assert not list(tmp_path.glob(".*"))  # the footer's copy replaced the file
+
+
+def test_a_footer_that_cannot_be_added_leaves_the_file_whole(short_run, tmp_path, monkeypatch):
+    rrd, _ = short_run
+    copy = tmp_path / "broken-nofooter.rrd"  # "broken-": the suite's verify is not for it
+    copy.write_bytes(rrd.read_bytes())
+    before = copy.read_bytes()
+    monkeypatch.setenv("RERUN_CLI_PATH", "/bin/false")  # rerun's CLI fails
+    reason = add_footer(copy)
+    assert reason is not None and "rerun rrd merge failed" in reason
+    assert copy.read_bytes() == before and not list(tmp_path.glob(".*"))
+
+
+def test_a_recording_optimised_by_rerun_reads_the_same(short_run, tmp_path):
+    """``rerun rrd optimize`` regroups an entity's components into other chunks; gcs reads each
+    component by its own ticks."""
+    rrd, _ = short_run
+    optimised = tmp_path / "optimised.rrd"
+    proc = _rerun_cli(["rrd", "optimize", "--max-size", "4KiB", "-o", str(optimised), str(rrd)], 120.0)
+    assert proc.returncode == 0, proc.stderr
+    from rerun.chunk import RrdReader
+
+    state_chunks = [c for c in RrdReader(optimised).stream() if c.entity_path == "/fleet/state"]
+    assert {"x", "airborne"} - set(state_chunks[0].to_record_batch().schema.names)  # split, as said
+    a, b = read_run(rrd), read_run(optimised)
+    np.testing.assert_array_equal(a.t, b.t)
+    assert a.state.keys() == b.state.keys()
+    for name in a.state:
+        np.testing.assert_array_equal(a.state[name], b.state[name])
+    np.testing.assert_array_equal(a.coverage_cost, b.coverage_cost)
+    assert a.events == b.events and a.end == b.end
+    (fa,), (fb,) = read_maps(rrd, [5.0], a), read_maps(optimised, [5.0], b)
+    for name in ("cells", "cell_owner", "uavs", "targets", "target_owner", "usv"):
+        np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name))
+    assert len(fa.region) == len(fb.region) > 0
