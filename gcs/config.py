@@ -347,6 +347,37 @@ class OriginConfig(Strict):
     )
 
 
+SIGNING_ENV = "GCS_SIGNING_KEY"  # the key's environment variable when the fleet file names none
+MAX_KEY_FILE_BYTES = 4096  # a signing key file (a passphrase or 64 hex digits)
+
+
+class SigningConfig(Strict):
+    """MAVLink 2 signing (docs/safety.md). The key itself is never in the fleet file, the
+    recording, the summary or a log: only where it is."""
+
+    key_file: str | None = Field(
+        default=None,
+        description="file holding the key: 64 hex digits, or a passphrase whose SHA-256 is the key (as MAVProxy's)",
+    )
+    key_env: str | None = Field(default=None, description=f"environment variable holding it (default {SIGNING_ENV})")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> SigningConfig:
+        if self.key_file is not None and self.key_env is not None:
+            raise ValueError("give the signing key by key_file or by key_env, not both")
+        return self
+
+
+class SafetyConfig(Strict):
+    """Separation between the fleet's UAVs (docs/safety.md)."""
+
+    min_separation_m: NonNegativeFloat = Field(
+        default=5.0,
+        le=1000.0,
+        description="no two covering UAVs closer than this in the plane (0: not enforced)",
+    )
+
+
 class MavlinkConfig(Strict):
     telemetry_hz: PositiveFloat = Field(
         default=20.0, le=MAX_TELEMETRY_HZ, description="GLOBAL_POSITION_INT rate asked of each vehicle, Hz"
@@ -360,6 +391,7 @@ class MavlinkConfig(Strict):
     stream_before_offboard_s: NonNegativeFloat = Field(
         default=1.0, description="PX4: stream setpoints this long before asking for OFFBOARD"
     )
+    signing: SigningConfig = SigningConfig()
 
 
 class SimConfig(Strict):
@@ -432,6 +464,7 @@ class FleetConfig(Strict):
     origin: OriginConfig = OriginConfig()
     mavlink: MavlinkConfig = MavlinkConfig()
     sim: SimConfig = SimConfig()
+    safety: SafetyConfig = SafetyConfig()
     uavs: list[UavConfig] = Field(min_length=1, max_length=MAX_UAVS)
 
     @field_validator("uavs")
@@ -776,6 +809,7 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
         keys.append(key)
     _resolve_region_files(data, path.parent)
     config = validate(data, str(path), keys)
+    signing_key(config, _blame(str(path), "mavlink.signing", keys))  # a key that cannot be read: now
     if config.region.polygon is None:  # GeoJSON outlines: read and checked now, not mid-run
         from gcs.regions import build_region
 
@@ -787,6 +821,48 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
         if problem is not None:
             raise ConfigError(_blame(str(path), "density.sigma", keys), "density.sigma", problem)
     return config
+
+
+def signing_key(config: FleetConfig, source: str = "fleet file") -> bytes | None:
+    """The MAVLink 2 signing key, or None (signing off): from ``mavlink.signing.key_file``, the
+    variable ``mavlink.signing.key_env`` names, or else GCS_SIGNING_KEY if set. 64 hex digits are
+    the key itself; any other text is a passphrase, and its SHA-256 the key (MAVProxy's rule).
+    A key that cannot be read is a ConfigError naming where it was looked for (never the key)."""
+    signing = config.mavlink.signing
+    if signing.key_file is not None:
+        key = "mavlink.signing.key_file"
+        path = Path(signing.key_file)
+        try:
+            if not path.is_file():
+                raise ConfigError(source, key, f"{path}: no such file")
+            with path.open("rb") as stream:
+                raw = stream.read(MAX_KEY_FILE_BYTES + 1)
+        except OSError as exc:
+            raise ConfigError(source, key, f"{path}: cannot be read ({exc.strerror or exc})") from None
+        if len(raw) > MAX_KEY_FILE_BYTES:
+            raise ConfigError(source, key, f"{path}: larger than {MAX_KEY_FILE_BYTES} bytes: not a key file")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ConfigError(source, key, f"{path}: not text (64 hex digits, or a passphrase)") from None
+    else:
+        import os
+
+        name = signing.key_env or SIGNING_ENV
+        text = os.environ.get(name, "")
+        if not text:
+            if signing.key_env is None:
+                return None
+            raise ConfigError(source, "mavlink.signing.key_env", f"the environment variable {name} is not set")
+        key = "mavlink.signing.key_env"
+    text = text.strip()
+    if not text:
+        raise ConfigError(source, key, "the signing key is empty")
+    if len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text):
+        return bytes.fromhex(text)
+    import hashlib
+
+    return hashlib.sha256(text.encode("utf-8")).digest()
 
 
 def _check_region_files(config: FleetConfig, source: str) -> None:
@@ -808,7 +884,11 @@ def _check_region_files(config: FleetConfig, source: str) -> None:
 
 
 def _resolve_region_files(data: dict[str, Any], base: Path) -> None:
-    """GeoJSON paths in the region section are relative to the fleet file's directory."""
+    """GeoJSON paths in the region section (and the signing key's file) are relative to the
+    fleet file's directory."""
+    signing = data.get("mavlink", {}).get("signing") if isinstance(data.get("mavlink"), dict) else None
+    if isinstance(signing, dict) and isinstance(signing.get("key_file"), str):
+        signing["key_file"] = str(base / Path(signing["key_file"]).expanduser())
     region = data.get("region")
     if not isinstance(region, dict):
         return

@@ -20,15 +20,19 @@ from shapely.geometry.base import BaseGeometry
 from gcs.battery import Phase, Scheduler, UavStatus, UsvState, intercept
 from gcs.config import FleetConfig
 from gcs.control import CentroidMotion, Controller
+from gcs.control.response import pending
 from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
+from gcs.separation import closest_approach, limit_to_buffered_cells
+from gcs.summary import ALTITUDE_GAP_M
 from gcs.vehicles.base import Backend, Flight
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
 FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
+SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,11 @@ class FleetManager:
         controller: Controller,
         scheduler: Scheduler,
         region: RegionMotion,
+        stopping: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> None:
+        """``stopping``: each UAV's response tail (n, L - 1; ``VelocityResponse.tail``) and
+        acceleration limit (n,; inf: none), for separation by buffered Voronoi cells
+        (gcs.separation); default: the ideal vehicle, which stops within its tick."""
         self.config = config
         self.backend = backend
         self.controller = controller
@@ -104,6 +112,13 @@ class FleetManager:
         self._targets = TargetHistory()
         self._repaired = False
         self.last_cvt: CVTResult | None = None
+        self.separation_radius = 0.5 * config.safety.min_separation_m
+        # What the buffered cells keep: a little more, for what a tick of measurement misses.
+        self.keep_radius = self.separation_radius + SEPARATION_MARGIN_M if self.separation_radius > 0.0 else 0.0
+        self.tail, self.accel = stopping if stopping is not None else (np.zeros((n, 1)), np.full(n, np.inf))
+        self._sent = np.zeros((n, self.tail.shape[1], 2))  # the setpoints sent, newest first
+        self.separation_limited = 0  # ticks x UAVs whose command the buffered cells changed
+        self._breaching: set[tuple[int, int]] = set()  # pairs closer than the separation now
 
     def _set_phase(self, row: int, phase: int, t: float) -> None:
         self.phase[row] = phase
@@ -189,10 +204,30 @@ class FleetManager:
             self.controller.release(uav)
             self._set_phase(row, DOWN, t)
             events.append(Event(t, uav, "battery_critical", f"{100 * tel.battery[row]:.0f}% left"))
-        for uav in decisions.land:
+        # The boat's column is one UAV's at a time (docs/safety.md): a UAV starts down, or up, only
+        # when no other is landing, and nothing else in the air is in the way, within the
+        # separation, of the altitudes it will pass through. The others hold (waiting at their
+        # altitudes, or ready on the deck) and are cleared again on a later tick.
+        keep = self.separation_radius > 0.0
+        up = (tel.flight != LANDED) & link_ok
+        landing_now = bool(((self.phase == LANDING) & link_ok).any())
+        cleared = decisions.land
+        if cleared and keep:
+            # The lowest of those holding or on their way goes first: none descends through another.
+            homing = np.flatnonzero(np.isin(self.phase, (WAITING, RETURNING)) & flying)
+            lowest = int(homing[np.argmin(tel.altitude[homing])]) if homing.size else -1
+            clear = (
+                lowest >= 0
+                and not landing_now
+                and self.phase[lowest] == WAITING
+                and self._path_clear(lowest, 0.0, float(tel.altitude[lowest]), positions, tel.altitude, up)
+            )
+            cleared = [self.ids[lowest]] if clear else []
+        for uav in cleared:
             row = self.row[uav]
             vehicles[uav].land()  # it keeps tracking the USV on the way down
             self._set_phase(row, LANDING, t)
+            landing_now = True
         for uav in decisions.leave:
             row = self.row[uav]
             self._set_phase(row, RETURNING, t)
@@ -204,9 +239,21 @@ class FleetManager:
             events.append(Event(t, uav, "charged"))
         for uav in decisions.launch:
             row = self.row[uav]
+            if keep:
+                # Covering UAVs make way once it climbs (it is an obstacle to them); the rest must
+                # be out of its way first: each launch is in the next one's way (from when it is
+                # told to go, before its autopilot says it has left the deck) until it is a layer
+                # up, bound a layer above the next.
+                target = float(self.altitude[row])
+                climbing = (self.phase == LAUNCHING) & link_ok
+                ahead = climbing & (tel.altitude >= ALTITUDE_GAP_M + 1.0) & (self.altitude >= target + ALTITUDE_GAP_M)
+                others = (up | climbing) & (self.phase != COVERING) & ~ahead
+                if landing_now or not self._path_clear(row, 0.0, target, positions, tel.altitude, others):
+                    break
             vehicles[uav].takeoff(float(self.altitude[row]))
             self._set_phase(row, LAUNCHING, t)
             events.append(Event(t, uav, "launch", decisions.why.get(uav, "")))
+            up[row] = True  # in the way of the next, from now
 
         covering = flying & (self.phase == COVERING)
         returning = flying & ((self.phase == RETURNING) | (self.phase == WAITING))
@@ -260,11 +307,19 @@ class FleetManager:
                 position=positions[controlled],
                 covering=covering[controlled],
             )
+            if self.separation_radius > 0.0 and cover_rows.size:
+                up = (tel.flight != LANDED) & link_ok
+                self._keep_apart(command, positions, cover_rows, dt, up, tel.altitude, tel.velocity)
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])
         for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
             vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 
+        self._sent = np.roll(self._sent, 1, axis=1)
+        self._sent[:, 0] = command
+        airborne = (tel.flight != LANDED) & tel.link_ok  # a UAV not heard is not counted in the air
+        if self.separation_radius > 0.0:
+            self._breaches(t, positions, tel.altitude, airborne, events)
         gap = positions - target
         return TickRecord(
             t=t,
@@ -272,7 +327,7 @@ class FleetManager:
             phase=self.phase.copy(),
             position=positions,
             altitude=tel.altitude,
-            airborne=(tel.flight != LANDED) & tel.link_ok,  # a UAV not heard is not counted in the air
+            airborne=airborne,
             covering=covering,
             target=target,
             error=np.where(covering, np.hypot(gap[:, 0], gap[:, 1]), np.nan),
@@ -293,6 +348,101 @@ class FleetManager:
             link_ok=tel.link_ok,
             modes=tel.modes,
         )
+
+    def _predicted_velocity(self, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """The velocity each UAV's response makes of the setpoints sent (sum_m g_m u_(k-m), with
+        g_m = tail_(m-1) - tail_m): what it flies now were nothing else moving it."""
+        tail = self.tail[rows]
+        pulse = np.concatenate([np.ones((rows.size, 1)), tail], axis=1) - np.concatenate(
+            [tail, np.zeros((rows.size, 1))], axis=1
+        )
+        return np.einsum("ml,mlk->mk", pulse[:, : self._sent.shape[1]], self._sent[rows])
+
+    def _path_clear(
+        self,
+        row: int,
+        low: float,
+        high: float,
+        positions: NDArray[np.float64],
+        altitude: NDArray[np.float64],
+        candidates: NDArray[np.bool_],
+    ) -> bool:
+        """No other of ``candidates`` within the separation of ``row`` in the plane and within a
+        layer (ALTITUDE_GAP_M) of the altitudes from ``low`` to ``high`` it is about to fly through."""
+        gap = positions - positions[row]
+        within = np.hypot(gap[:, 0], gap[:, 1]) < 2.0 * self.keep_radius
+        level = (altitude > low - ALTITUDE_GAP_M) & (altitude < high + ALTITUDE_GAP_M)
+        blocking = candidates & within & level
+        blocking[row] = False
+        return not blocking.any()
+
+    def _breaches(
+        self,
+        t: float,
+        positions: NDArray[np.float64],
+        altitude: NDArray[np.float64],
+        airborne: NDArray[np.bool_],
+        events: list[Event],
+    ) -> None:
+        """A pair of airborne UAVs closer than the separation in the plane and within
+        ALTITUDE_GAP_M in altitude: an event when it begins (and not again until it has ended)."""
+        up = np.flatnonzero(airborne)
+        now: set[tuple[int, int]] = set()
+        if up.size >= 2:
+            a, b, d = closest_approach(positions[up])
+            close = (d < 2.0 * self.separation_radius) & (np.abs(altitude[up[a]] - altitude[up[b]]) < ALTITUDE_GAP_M)
+            for i, j, gap in zip(up[a[close]].tolist(), up[b[close]].tolist(), d[close].tolist(), strict=True):
+                now.add((i, j))
+                if (i, j) not in self._breaching:
+                    phases = f"{Phase(int(self.phase[i])).label}/{Phase(int(self.phase[j])).label}"
+                    detail = f"{self.ids[i]} and {self.ids[j]} {gap:.1f} m apart ({phases})"
+                    events.append(Event(t, "", "separation_breach", detail))
+        self._breaching = now
+
+    def _keep_apart(
+        self,
+        command: NDArray[np.float64],
+        positions: NDArray[np.float64],
+        cover_rows: NDArray[np.intp],
+        dt: float,
+        airborne: NDArray[np.bool_],
+        altitude: NDArray[np.float64],
+        velocity: NDArray[np.float64],
+    ) -> None:
+        """Hold each covering UAV's command to its buffered Voronoi cell, built on the UAVs'
+        stopping points (gcs.separation). The controller is not told: fed back into FATII's
+        adaptation (as its speed cap is) or into model_based's history, the held command made a
+        fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
+        rms against 13.6 m, model_based 43.9 m against 15.9 m; docs/safety.md)."""
+        wanted = command[cover_rows]
+        stop_at = positions + pending(self.tail, self._sent, dt)
+        # Who does not yield: UAVs landing, taking off or holding at the boat, in the air. A covering
+        # UAV keeps clear of the column each will fly through: below one landing or holding at the
+        # boat to land, above one taking off (up to its altitude), level with one on its way home.
+        others = np.flatnonzero(airborne & np.isin(self.phase, (LANDING, LAUNCHING, WAITING, RETURNING)))
+        mine, theirs = altitude[cover_rows][:, None], altitude[others][None, :]
+        band = ALTITUDE_GAP_M + 1.0
+        phase = self.phase[others][None, :]
+        top = np.where(phase == LAUNCHING, self.altitude[others][None, :], theirs)
+        down = np.isin(phase, (LANDING, WAITING)) | ((phase == RETURNING) & self.caught_up[others][None, :])
+        near = np.where(down, mine < theirs + band, (mine > theirs - band) & (mine < top + band))
+        held = limit_to_buffered_cells(
+            wanted,
+            stop_at[cover_rows],
+            self.keep_radius,
+            np.full(cover_rows.size, dt),
+            self.accel[cover_rows],
+            self.max_speed[cover_rows],
+            obstacles=stop_at[others],
+            near=near,
+            obstacle_velocity=velocity[others],
+            drift=velocity[cover_rows] - self._predicted_velocity(cover_rows),
+        )
+        changed = np.any(np.abs(held - wanted) > 1e-12, axis=1)
+        if not changed.any():
+            return
+        self.separation_limited += int(changed.sum())
+        command[cover_rows] = held
 
     def _centroid_motion(
         self, t: float, controlled: NDArray[np.intp], cover_rows: NDArray[np.intp], usv_velocity: NDArray[np.float64]

@@ -26,13 +26,17 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         inside=state["inside"].astype(bool),
         coverage_cost=run.coverage_cost,
         soc=state["soc"].astype(float) if "soc" in state else np.full(state["x"].shape, np.nan),
+        altitude=state["altitude"].astype(float) if "altitude" in state else None,
+        phase=state["phase"].astype(np.int64) if "phase" in state else None,
     )
     wall = float(run.end["wall_time_s"]) if "wall_time_s" in run.end else run.wall_span_s
-    return summarize(
+    summary = summarize(
         arrays,
         float(info["settle_s"]),
         float(info["dt"]),
         float(info.get("arrival_m", 5.0)),
+        float(info.get("min_separation_m", 5.0)),
+        ids=list(info["uavs"]),
         mode=info.get("mode"),
         controller=info.get("controller"),
         uavs=len(info["uavs"]),
@@ -44,3 +48,6 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         skipped_ticks=run.end.get("skipped_ticks"),
         battery_base=json.loads(info["battery_base"]) if info.get("battery_base") else None,
     )
+    if run.end.get("links"):  # over MAVLink: what the links dropped, as the run's summary said
+        summary["links"] = json.loads(run.end["links"])
+    return summary

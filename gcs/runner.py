@@ -17,6 +17,7 @@ from types import FrameType
 from typing import Any, TextIO
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gcs import __version__
 from gcs.battery import (
@@ -125,6 +126,24 @@ def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controlle
     )
 
 
+def stopping_of(config: FleetConfig, dt: float, mavlink: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each UAV's response tail (n, L - 1: the share of a setpoint still to come m ticks on) and
+    acceleration limit (n,), for separation (gcs.separation): from the vehicle model of its
+    profile (what model_based plans with), delayed by ``controller.latency_s`` (the positions'
+    age) as model_based's is."""
+    from sim_backend.response import fleet_models
+
+    models = fleet_models(config, dt, mavlink)
+    latency = config.controller.latency_s
+    tails = [
+        (models[u.id].response.delayed(latency) if latency > 0.0 else models[u.id].response).tail for u in config.uavs
+    ]
+    tail = np.zeros((len(tails), max(1, max(t.size for t in tails))))
+    for row, t in enumerate(tails):
+        tail[row, : t.size] = t
+    return tail, np.array([models[u.id].accel for u in config.uavs], dtype=float)
+
+
 def model_based_gains(config: FleetConfig, controller: Any, mavlink: bool) -> dict[str, dict[str, Any]]:
     """Per UAV: the vehicle model model_based plans with, its gain k (1/s) and its command's
     acceleration limit (m/s^2; None: none)."""
@@ -188,7 +207,7 @@ def run_fleet(
     scheduler = make_scheduler(config)
     for warning in scheduler.warnings:
         print(f"gcs: warning: {warning}", file=sys.stderr)
-    fleet = FleetManager(config, backend, controller, scheduler, region)
+    fleet = FleetManager(config, backend, controller, scheduler, region, stopping_of(config, dt, not options.mock))
     rrd = options.rrd or default_rrd_path(config, options.mock)
     ids = [u.id for u in config.uavs]
     info = {
@@ -202,6 +221,7 @@ def run_fleet(
         "seed": config.run.seed,
         "gcs_version": __version__,
         "battery_base": json.dumps(battery_base(config)),
+        "min_separation_m": config.safety.min_separation_m,
     }
     if c.kind == "model_based":  # the gains its models chose: the fleet file may give none
         info["model_based"] = json.dumps(model_based_gains(config, controller, mavlink=not options.mock))
@@ -225,7 +245,12 @@ def run_fleet(
         # time cannot: there a batch the writer has no room for is dropped, and counted.
         wait_for_writer=options.mock,
     )
-    metrics = RunMetrics(settle_s=config.run.settle_s, dt=dt, arrival_m=config.run.arrival_m)
+    metrics = RunMetrics(
+        settle_s=config.run.settle_s,
+        dt=dt,
+        arrival_m=config.run.arrival_m,
+        min_separation_m=config.safety.min_separation_m,
+    )
     events: list[Event] = []
     stop = _Stop()
     interrupted = False
@@ -277,6 +302,8 @@ def run_fleet(
                     record.inside,
                     record.coverage_cost,
                     record.soc,
+                    record.altitude,
+                    record.phase,
                 )
                 for event in record.events:
                     events.append(event)
@@ -302,16 +329,18 @@ def run_fleet(
         recorder.drain()  # what is queued is written: the wall time includes the recording
         wall = time.perf_counter() - started
         late = int(backend.late_ticks)
+        links = backend.link_report()  # what the links dropped (MAVLink; None on the mock)
+        end: dict[str, Any] = {
+            "wall_time_s": wall,
+            "ticks": metrics.ticks,
+            "interrupted": interrupted,
+            "late_ticks": late,
+            "skipped_ticks": skipped,
+        }
+        if links is not None:
+            end["links"] = json.dumps(links)
         try:
-            recorder.close(
-                {
-                    "wall_time_s": wall,
-                    "ticks": metrics.ticks,
-                    "interrupted": interrupted,
-                    "late_ticks": late,
-                    "skipped_ticks": skipped,
-                }
-            )
+            recorder.close(end)
         except RecordingWriteError as exc:  # the vehicles and the summary first; said below
             recording_error = exc
         backend.close()
@@ -326,6 +355,7 @@ def run_fleet(
             file=sys.stderr,
         )
     summary = metrics.summary(
+        ids=ids,
         mode=backend.mode,
         controller=c.kind,
         uavs=len(ids),
@@ -337,6 +367,8 @@ def run_fleet(
         late_ticks=late,
         skipped_ticks=skipped,
     )
+    if links is not None:
+        summary["links"] = links
     if not_ready is not None:
         summary["error"] = not_ready
     if options.summary is not None:

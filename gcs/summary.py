@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from gcs.battery import Phase
+
 
 @lru_cache(maxsize=65)
 def _pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -47,6 +49,14 @@ class RunArrays:
     inside: NDArray[np.bool_]
     coverage_cost: NDArray[np.float64]  # (ticks,)
     soc: NDArray[np.float64]  # state of charge, 0..1, NaN where unknown
+    altitude: NDArray[np.float64] | None = None  # m, for the separation
+    phase: NDArray[np.int_] | None = None  # Phase codes, for the separation
+
+
+ALTITUDE_GAP_M = 3.0  # two UAVs at least this far apart in altitude are apart, whatever the plane says
+PHASES = len(Phase)
+MAX_PHASED_UAVS = 64  # closest approaches per pair of phases up to this fleet size; per pair beyond
+PAIR_INDEX: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}  # n -> np.triu_indices(n, 1)
 
 
 def transit_time_s(events: list[dict[str, Any]]) -> float | None:
@@ -123,6 +133,9 @@ class RunMetrics:
     _outside: int = 0
     _low_soc: float = math.inf
     _n: int = 0
+    min_separation_m: float = 5.0  # safety.min_separation_m: closer (and within ALTITUDE_GAP_M) is a breach
+    _pair_best: NDArray[np.float64] | None = None  # (pairs, phase pairs) closest approach in the plane
+    _breach_ticks: int = 0
 
     def add(
         self,
@@ -135,6 +148,8 @@ class RunMetrics:
         inside: NDArray[np.bool_],
         coverage_cost: float,
         soc: NDArray[np.float64],
+        altitude: NDArray[np.float64] | None = None,
+        phase: NDArray[np.int_] | None = None,
     ) -> None:
         covering = np.asarray(covering, dtype=bool)
         n = covering.size
@@ -175,6 +190,8 @@ class RunMetrics:
 
         if n >= 2 and int(covering.sum()) >= 2:
             self._separation = min(self._separation, min_pairwise_distance(np.asarray(position)[covering]))
+        if n >= 2 and altitude is not None and phase is not None:
+            self._add_pairs(np.asarray(position), np.asarray(airborne, dtype=bool), np.asarray(altitude), phase)
         for counts, value in ((self._airborne, float(np.sum(airborne))), (self._cover, float(covering.sum()))):
             counts[0], counts[1], counts[2] = min(counts[0], value), max(counts[1], value), counts[2] + value
         self._cost_sum += float(coverage_cost)
@@ -186,6 +203,53 @@ class RunMetrics:
         up = up[np.isfinite(up)]
         if up.size:
             self._low_soc = min(self._low_soc, float(up.min()))
+
+    def _add_pairs(
+        self, position: NDArray[np.float64], airborne: NDArray[np.bool_], altitude: NDArray[np.float64], phase: Any
+    ) -> None:
+        """Every airborne pair within ALTITUDE_GAP_M of each other's altitude: its distance in the
+        plane, kept per pair of phases (the closest approach), and whether any is a breach."""
+        n = position.shape[0]
+        if n not in PAIR_INDEX:
+            PAIR_INDEX[n] = np.triu_indices(n, 1)
+        a, b = PAIR_INDEX[n]
+        near = airborne[a] & airborne[b] & (np.abs(altitude[a] - altitude[b]) < ALTITUDE_GAP_M)
+        if self._pair_best is None:
+            self._pair_best = np.full((a.size, PHASES * PHASES if n <= MAX_PHASED_UAVS else 1), np.inf)
+        if not near.any():
+            return
+        a, b = a[near], b[near]
+        d = np.hypot(position[a, 0] - position[b, 0], position[a, 1] - position[b, 1])
+        phase = np.clip(np.asarray(phase, dtype=np.int64), 0, PHASES - 1)
+        combo = phase[a] * PHASES + phase[b] if self._pair_best.shape[1] > 1 else np.zeros(a.size, np.int64)
+        where = (np.flatnonzero(near), combo)  # each pair once: plain indexing, not ufunc.at
+        self._pair_best[where] = np.minimum(self._pair_best[where], d)
+        self._breach_ticks += bool((d < self.min_separation_m).any())
+
+    def separation(self, ids: list[str] | None = None) -> dict[str, Any]:
+        """The summary's ``separation``: the closest approach of every pair of airborne UAVs in
+        every pair of phases they met in (within ALTITUDE_GAP_M of altitude), and the ticks with a
+        pair closer than ``min_separation_m``."""
+        out: dict[str, Any] = {
+            "min_separation_m": self.min_separation_m,
+            "altitude_gap_m": ALTITUDE_GAP_M,
+            "closest_m": None,
+            "breach_ticks": self._breach_ticks,
+            "pairs": {},
+        }
+        best = self._pair_best
+        if best is None or not np.isfinite(best).any():
+            return out
+        out["closest_m"] = float(best[np.isfinite(best)].min())
+        n = self._n
+        names = ids if ids is not None and len(ids) == n else [f"uav{i + 1}" for i in range(n)]
+        a, b = np.triu_indices(n, 1)
+        labels = [p.label for p in Phase]
+        for pair, combo in zip(*np.nonzero(np.isfinite(best)), strict=True):
+            key = f"{names[a[pair]]}-{names[b[pair]]}"
+            phases = f"{labels[combo // PHASES]}/{labels[combo % PHASES]}" if best.shape[1] > 1 else "any"
+            out["pairs"].setdefault(key, {})[phases] = round(float(best[pair, combo]), 3)
+        return out
 
     def summary(self, **meta: Any) -> dict[str, Any]:
         """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall
@@ -230,6 +294,7 @@ class RunMetrics:
                 "final": self._cost_last if ticks else None,
             },
             "min_separation_m": None if self._separation == math.inf else self._separation,
+            "separation": self.separation(meta.get("ids")),
             "max_command_speed_mps": self._command_max if self._command_max > -math.inf else None,
             "time_outside_region_s": round(self._outside * self.dt, 6),
             # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
@@ -247,10 +312,12 @@ class RunMetrics:
         return out
 
 
-def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, **meta: Any) -> dict[str, Any]:
+def summarize(
+    run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0, min_separation_m: float = 5.0, **meta: Any
+) -> dict[str, Any]:
     """The summary of a run's per-tick arrays (``gcs inspect``): fed to ``RunMetrics`` tick by
     tick, as the live run was, so that the numbers are the same to the last bit."""
-    metrics = RunMetrics(settle_s=settle_s, dt=dt, arrival_m=arrival_m)
+    metrics = RunMetrics(settle_s=settle_s, dt=dt, arrival_m=arrival_m, min_separation_m=min_separation_m)
     for k in range(run.t.size):
         metrics.add(
             float(run.t[k]),
@@ -262,5 +329,7 @@ def summarize(run: RunArrays, settle_s: float, dt: float, arrival_m: float = 5.0
             run.inside[k],
             float(run.coverage_cost[k]),
             run.soc[k],
+            None if run.altitude is None else run.altitude[k],
+            None if run.phase is None else run.phase[k],
         )
     return metrics.summary(**meta)

@@ -2,7 +2,8 @@
 
 Per link (a fleet-file endpoint, or every one): datagrams lost, delayed with jitter, duplicated
 and reordered, in both directions. Per vehicle, at given times (seconds after ``gcs sim``
-started): killed, restarted, a GPS glitch, mode changes refused, a battery jump; and the boat
+started): killed, restarted, a GPS glitch, mode changes refused, a battery jump, a flood of
+STATUSTEXT from another component of the vehicle (a companion computer gone wrong); and the boat
 stopping. Given in the fleet file (``sim.faults``) or a file of its own (``gcs sim --faults``).
 
 A TCP endpoint is a stream: it neither loses nor reorders, so it takes the latency alone.
@@ -40,7 +41,8 @@ class LinkFaults(_Strict):
     reorder: Probability = Field(default=0.0, description="fraction held back behind the ones after them")
 
 
-FaultKind = Literal["kill", "restart", "gps_glitch", "refuse_mode", "battery", "boat_stop"]
+FaultKind = Literal["kill", "restart", "gps_glitch", "refuse_mode", "battery", "boat_stop", "statustext_flood"]
+MAX_FLOOD_MESSAGES = 1_000_000
 
 
 class FaultEvent(_Strict):
@@ -52,6 +54,12 @@ class FaultEvent(_Strict):
         default=[50.0, 0.0], description="gps_glitch: [east, north] m the reported position jumps by"
     )
     soc: Annotated[float, Field(ge=0.0, le=1.0)] = Field(default=0.3, description="battery: the charge it jumps to")
+    count: Annotated[int, Field(ge=1, le=MAX_FLOOD_MESSAGES)] = Field(
+        default=10_000, description="statustext_flood: how many STATUSTEXT (sent evenly over for_s)"
+    )
+    component: Annotated[int, Field(ge=1, le=255)] = Field(
+        default=191, description="statustext_flood: the component id they come from (191: a companion computer)"
+    )
 
     @model_validator(mode="after")
     def _names_a_uav(self) -> FaultEvent:

@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
-from gcs.config import FleetConfig
+from gcs.config import FleetConfig, signing_key
 from gcs.geodesy import LocalFrame
 from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness, SimAutopilot
 from sim_backend.battery import Battery
@@ -51,6 +51,7 @@ class Endpoint:
     tcp: bool = False
     received: int = 0
     sent: int = 0
+    refused: int = 0  # messages dropped for their signature (unsigned, or another key's)
     closed_until: float | None = None  # TCP: the port is closed (the instance restarting) until then
     connections: int = 0  # TCP connections accepted
     claim: socket.socket | None = None  # udpin: held while this process serves the endpoint
@@ -68,10 +69,19 @@ class Endpoint:
             pass  # nobody listening (yet): telemetry is simply lost, as over a radio
 
 
-def _parser() -> mavlink.MAVLink:
+def _parser(key: bytes | None = None) -> mavlink.MAVLink:
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
+    if key is not None:  # MAVLink 2 signing: what is unsigned or signed otherwise is refused
+        parser.signing.secret_key = key
+        parser.signing.timestamp = signing_timestamp()
+        parser.signing.allow_unsigned_callback = lambda _mav, _message_id: False
     return parser
+
+
+def signing_timestamp() -> int:
+    """MAVLink 2 signing's clock: 10 us units since 2015-01-01."""
+    return int(max(0.0, time.time() - 1_420_070_400) * 100_000)
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -137,6 +147,7 @@ class SimFleet:
         naming an endpoint or a UAV the fleet file does not have; OSError: a port is taken."""
         sim = config.sim
         faults = faults if faults is not None else sim.faults
+        self.signing_key = signing_key(config)  # the fleet file's, as gcs uses it
         self.clock = clock
         self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
         fast = fast or sim.fast
@@ -184,6 +195,7 @@ class SimFleet:
             self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
             self.vehicles.append(vehicle)
             self.by_uav[uav.id] = vehicle
+            self._sign(vehicle)
         self.boat: SimAutopilot | None = None
         if has_boat:
             row = len(config.uavs)
@@ -199,11 +211,13 @@ class SimFleet:
             )
             self._endpoint(config.usv.endpoint).vehicles[self.boat.sysid] = self.boat
             self.vehicles.append(self.boat)
+            self._sign(self.boat)
         self.pads = ChargingPads(config.usv.pads)
         self.started = started
         self.faults = faults or Faults()
         self._fault_events = sorted(self.faults.events, key=lambda e: e.at)
         self.faults_done: list[tuple[float, FaultEvent]] = []  # (when, what) of every fault applied
+        self._floods: list[list[Any]] = []  # statustext_flood under way: [vehicle, encoder, count, per s, began, sent]
         self._check_faults()
         for index, (url, endpoint) in enumerate(self.endpoints.items()):
             link = self.faults.for_endpoint(url)
@@ -216,6 +230,16 @@ class SimFleet:
             self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
         self.t_sim = started
         self.steps = 0
+
+    def _sign(self, vehicle: SimAutopilot) -> None:
+        """With a key, the vehicle signs all it sends (its own link id, as each autopilot has)."""
+        if self.signing_key is None:
+            return
+        signing = vehicle.mav.signing
+        signing.secret_key = self.signing_key
+        signing.sign_outgoing = True
+        signing.link_id = vehicle.sysid & 0xFF
+        signing.timestamp = signing_timestamp()
 
     def _check_faults(self) -> None:
         for link in self.faults.links:
@@ -247,6 +271,28 @@ class SimFleet:
                 vehicle.refuse_modes_until = now + event.for_s
             elif event.fault == "battery":
                 vehicle.battery.soc = event.soc
+            elif event.fault == "statustext_flood":
+                sender = mavlink.MAVLink(None, srcSystem=vehicle.sysid, srcComponent=event.component)
+                if self.signing_key is not None:  # a component of the vehicle: it holds the key too
+                    sender.signing.secret_key = self.signing_key
+                    sender.signing.sign_outgoing = True
+                    sender.signing.link_id = event.component
+                    sender.signing.timestamp = signing_timestamp()
+                self._floods.append([vehicle, sender, event.count, event.count / event.for_s, now, 0])
+        self._flood_due(now)
+
+    def _flood_due(self, now: float) -> None:
+        """The STATUSTEXT of each flood under way that are due by now, into its vehicle's outbox."""
+        for flood in list(self._floods):
+            vehicle, sender, count, per_s, began, sent = flood
+            due = min(count, int((now - began) * per_s) + 1)
+            for k in range(sent, due):
+                text = f"companion: fault {k}".encode()
+                vehicle.outbox.append(sender.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text).pack(sender))
+                sender.seq = (sender.seq + 1) % 256
+            flood[5] = due
+            if due >= count:
+                self._floods.remove(flood)
 
     def _endpoint(self, url: str) -> Endpoint:
         if url not in self.endpoints:
@@ -291,9 +337,10 @@ class SimFleet:
 
     def _deliver(self, endpoint: Endpoint, data: bytes, now: float) -> None:
         if not endpoint.tcp:  # a datagram holds whole frames: a truncated one must not spill over
-            endpoint.parser = _parser()
+            endpoint.parser = _parser(self.signing_key)
         for message in endpoint.parser.parse_buffer(data) or []:
             if message.get_type() == "BAD_DATA":
+                endpoint.refused += "signature" in str(getattr(message, "reason", "")).lower()
                 continue
             endpoint.received += 1
             target = getattr(message, "target_system", 0)

@@ -33,8 +33,10 @@ def paper_runs(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("paper")
     runs = {}
-    for kind in ("fatii", "proportional", "model_based"):
-        config = load_fleet(ROOT / "fleet.yaml", [f"controller.kind={kind}"])
+    # "paper": the paper's law as published, with no separation kept (the paper has none).
+    for kind in ("fatii", "proportional", "model_based", "paper"):
+        overrides = ["controller.kind=fatii", "safety.min_separation_m=0"] if kind == "paper" else []
+        config = load_fleet(ROOT / "fleet.yaml", overrides or [f"controller.kind={kind}"])
         rrd, summary_path = out / f"{kind}.rrd", out / f"{kind}.json"
         summary, status = run_fleet(
             config, RunOptions(mock=True, rrd=rrd, summary=summary_path, quiet=True), out=io.StringIO()

@@ -14,9 +14,26 @@ from gcs.inspection import inspect_recording
 
 
 def test_fatii_converges_through_both_reconfigurations(paper_runs):
-    error = paper_runs["fatii"][0]["tracking_error_m"]
+    """The paper's law as published (no separation kept: the paper has none)."""
+    error = paper_runs["paper"][0]["tracking_error_m"]
     assert error["settled_max"] < 0.25
     assert error["settled_rms"] < 0.12
+
+
+def test_the_separation_is_kept_at_little_cost(paper_runs):
+    """By default no two airborne UAVs come within 5 m in the plane unless 3 m apart in altitude
+    (before: 0.0 m, two landing on the boat at once), for at most 1.5 times the paper's settled rms
+    (a covering UAV under the landing column makes way for a few seconds)."""
+    summary = paper_runs["fatii"][0]
+    separation = summary["separation"]
+    assert separation["breach_ticks"] == 0 and separation["closest_m"] >= 5.0
+    assert not [e for e in summary["events"] if e["kind"] == "separation_breach"]
+    paper = paper_runs["paper"][0]["tracking_error_m"]["settled_rms"]
+    assert summary["tracking_error_m"]["settled_rms"] <= 1.5 * paper
+    assert summary["tracking_error_m"]["settled_max"] < 1.5  # the making way, at most
+    assert paper_runs["paper"][0]["separation"]["closest_m"] < 1.0  # what it was without
+    for pair in separation["pairs"].values():
+        assert all(d >= 5.0 for d in pair.values())
 
 
 def test_proportional_keeps_an_error_of_about_xi_over_k(paper_runs):
@@ -30,7 +47,7 @@ def test_model_based_on_the_ideal_vehicle_does_no_worse_than_one_and_a_half_fati
     fatii = paper_runs["fatii"][0]["tracking_error_m"]["settled_rms"]
     model_based = paper_runs["model_based"][0]["tracking_error_m"]
     assert model_based["settled_rms"] <= 1.5 * fatii
-    assert model_based["settled_max"] < 0.25
+    assert model_based["settled_max"] < 1.5  # a covering UAV making way for a landing one, at most
 
 
 def test_two_leave_at_30_s_and_rejoin_near_60_s(paper_runs):

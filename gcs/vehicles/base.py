@@ -161,5 +161,10 @@ class Backend(ABC):
     def hold_all_and_wait(self) -> None:  # noqa: B027
         """After every vehicle was told to hold: wait briefly for them to acknowledge."""
 
+    def link_report(self) -> dict[str, object] | None:
+        """What the links dropped as not the fleet's (foreign system ids, other addresses,
+        unsigned or wrongly signed messages, STATUSTEXT beyond its rate); None without links."""
+        return None
+
     def close(self) -> None:  # noqa: B027 (a backend with nothing to release need not override it)
         """Release links and processes; vehicles have already been told to hold."""

@@ -169,5 +169,5 @@ class SendingLink:
         self.sent: list = []
         self.encoder = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
 
-    def send(self, message) -> None:
+    def send(self, message, sysid: int | None = None) -> None:
         self.sent.append(message)

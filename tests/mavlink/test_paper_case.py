@@ -6,6 +6,9 @@ The two controllers fly one after the other: each pair of processes wants about 
 paper's 100 Hz, and two pairs at once on this machine's two cores miss their deadlines in a slow
 minute. 80 s of the mission: both reconfigurations (30 and 60 s) and the rejoins.
 
+All of it with the separation off (`safety.min_separation_m=0`): this is the MAVLink path's own
+cost; what the separation costs over MAVLink is docs/safety.md's.
+
 Then the same case through bad links (issue: never crash, never lie): 20 % loss and 100 +- 50 ms
 of latency on every link, both ways, from the start. Take-off completes, no UAV is lost for
 good, both rejoin, and the real-vehicle controller, told the links' latency, converges.
@@ -68,6 +71,7 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
         ),
     }
     for kind, (sim_args, run_args) in runs.items():
+        run_args = [*run_args, "--set", "safety.min_separation_m=0"]  # the path itself (docs/safety.md)
         moved = endpoint_overrides()
         sim = gcs("sim", "--fleet", example, *moved, *sim_args)
         run = gcs(
@@ -94,7 +98,7 @@ def test_the_mavlink_path_adds_no_error_of_its_own(tmp_path):
     over_mavlink = {kind: json.loads((tmp_path / f"{kind}.json").read_text()) for kind in runs}
     bad = over_mavlink.pop("bad_links")
     in_process, _ = run_fleet(
-        load_fleet(ROOT / "fleet.yaml"),
+        load_fleet(ROOT / "fleet.yaml", ["safety.min_separation_m=0"]),
         RunOptions(mock=True, duration=MISSION_S, rrd=tmp_path / "mock.rrd", quiet=True),
         out=io.StringIO(),
     )

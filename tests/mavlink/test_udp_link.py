@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.config import ConfigError, load_fleet
 from gcs.vehicles.mavlink.backend import MavlinkBackend
-from gcs.vehicles.mavlink.link import MAX_PEERS, PEER_FORGET_S, Link, UdpTransport
+from gcs.vehicles.mavlink.link import Link, UdpTransport
 from sim_backend.server import SimFleet
 
 from .env import fleet_file, free_port
@@ -38,10 +38,14 @@ def received(link: Link, expected: int, timeout: float = 5.0) -> list:
 
 def test_new_senders_while_the_control_thread_sends_never_raise():
     """pymavlink's udpin grew its set of senders on the reader thread while the control thread
-    iterated it: 'Set changed size during iteration' (1-4 % per new address)."""
+    iterated it: 'Set changed size during iteration' (1-4 % per new address). Now the first
+    address a system id is heard from is the one it is bound to, and the rest are counted."""
     port = free_port()
     link = Link(f"udpin:127.0.0.1:{port}")
     senders = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(200)]
+    for s in senders:
+        s.bind(("127.0.0.1", 0))
+    first = senders[0].getsockname()
     errors: list[BaseException] = []
     done = threading.Event()
 
@@ -50,15 +54,18 @@ def test_new_senders_while_the_control_thread_sends_never_raise():
         try:
             while not done.is_set():
                 link.send(message)
+                link.send(message, 1)
         except BaseException as exc:  # what the test looks for
             errors.append(exc)
 
     sender = threading.Thread(target=send_forever)
     sender.start()
+    admitted = 0
     try:
         for s in senders:
             s.sendto(frame(), ("127.0.0.1", port))
-            link.read()
+            for address, message in _read_from(link, 1):
+                admitted += link.admit(message.get_srcSystem(), address)
     finally:
         done.set()
         sender.join(timeout=10.0)
@@ -66,26 +73,49 @@ def test_new_senders_while_the_control_thread_sends_never_raise():
             s.close()
         link.close()
     assert not errors
-    assert len(link.transport.peers) == MAX_PEERS  # the most recently heard, not every one ever
+    assert admitted == 1 and link.bound_address(1) == first
+    assert link.foreign_source_total == 199 and len(link.foreign_sources) == 199
+    assert [kind for _, kind, _ in link.notices] == ["foreign_source"] * 199  # each said once
 
 
-def test_a_sender_silent_for_long_is_forgotten():
+def test_a_bound_address_silent_for_long_may_be_replaced():
+    """A vehicle restarted on a new port is heard again once its old address has been silent
+    for the rebinding time; until then the new address is not believed."""
     now = [0.0]
-    transport = UdpTransport(f"udpin:127.0.0.1:{free_port()}", clock=lambda: now[0])
-    a, b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    link = Link(f"udpin:127.0.0.1:{free_port()}", rebind_after_s=3.0, clock=lambda: now[0])
     try:
-        a.sendto(frame(), transport.sock.getsockname())
-        _wait_read(transport, 1)
-        now[0] = PEER_FORGET_S - 1.0
-        b.sendto(frame(), transport.sock.getsockname())
-        _wait_read(transport, 1)
-        assert len(transport.peers) == 2
-        now[0] = PEER_FORGET_S + 0.5  # a went silent PEER_FORGET_S ago, b a second later
-        assert transport.peers == [("127.0.0.1", b.getsockname()[1])]
+        a, b = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+        assert link.admit(1, a)
+        now[0] = 2.0
+        assert not link.admit(1, b) and link.admit(1, a)  # a is still there: b is not believed
+        now[0] = 5.5
+        assert link.admit(1, b) and link.bound_address(1) == b  # a silent 3.5 s: b takes it
+        assert not link.admit(1, a)
+        assert [kind for _, kind, _ in link.notices] == ["foreign_source", "rebound", "foreign_source"]
     finally:
-        a.close()
-        b.close()
-        transport.close()
+        link.close()
+
+
+def test_a_udpout_link_believes_only_the_address_it_sends_to():
+    port = free_port()
+    link = Link(f"udpout:127.0.0.1:{port}")
+    try:
+        assert not link.admit(1, ("127.0.0.1", port + 1))
+        assert link.admit(1, ("127.0.0.1", port))
+        assert link.foreign_source_total == 1
+    finally:
+        link.close()
+
+
+def _read_from(link: Link, expected: int, timeout: float = 5.0) -> list:
+    fd = link.transport.fileno()
+    out: list = []
+    while len(out) < expected:
+        ready, _, _ = select.select([fd], [], [], timeout)
+        if not ready:
+            break
+        out += link.read_from()
+    return out
 
 
 def _wait_read(transport: UdpTransport, count: int) -> None:

@@ -20,10 +20,11 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.config import ConfigError, FleetConfig
+from gcs.config import ConfigError, FleetConfig, signing_key
 from gcs.control import PAPER_GAIN
 from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
+from gcs.summary import ALTITUDE_GAP_M
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
@@ -49,6 +50,7 @@ class MavlinkBackend(Backend):
         )
         self._pending_events: list[tuple[str, str, str]] = []
         self.links: dict[str, Link] = {}
+        self._signing_key = signing_key(config, source)  # kept here only: never written anywhere
         self.vehicles: dict[str, MavlinkVehicle] = {}  # type: ignore[assignment]
         seen: dict[tuple[str, int], str] = {}
         for index, uav in enumerate(config.uavs):
@@ -91,6 +93,8 @@ class MavlinkBackend(Backend):
             )
         self._usv_start = np.array(config.usv.start, dtype=float)
         self._usv_velocity = np.array(config.usv.velocity, dtype=float)
+        self._owner = {(v.link.url, v.sysid): v.id for v in self._all()}  # (url, sysid) -> vehicle id
+        self._foreign_said: set[tuple[int, int]] = set()
         self.hub = LinkHub(list(self.links.values()))
         for vehicle in self._all():
             self.hub.route(vehicle.link, vehicle.sysid, vehicle.handle)
@@ -110,7 +114,9 @@ class MavlinkBackend(Backend):
     def _link(self, url: str, source: str, key: str) -> Link:
         if url not in self.links:
             try:
-                self.links[url] = Link(url)
+                self.links[url] = Link(
+                    url, signing_key=self._signing_key, rebind_after_s=self.config.mavlink.link_timeout_s
+                )
             except ValueError as exc:  # not a connection string gcs knows
                 raise ConfigError(source, key, str(exc)) from None
             except OSError as exc:  # a UDP port gcs cannot bind (a TCP peer not there yet is retried)
@@ -153,6 +159,15 @@ class MavlinkBackend(Backend):
             while events:
                 state, why = events.popleft()
                 self._event("", "link_up" if state == "up" else "link_down", f"{url}: {why}")
+            notices = link.notices
+            while notices:  # each (sysid, address) once: a spoofer, or a vehicle that moved port
+                sysid, kind, detail = notices.popleft()
+                self._event(self._owner.get((url, sysid), ""), kind, f"{url}: {detail}")
+        for key, count in list(self.hub.foreign.items()) if len(self.hub.foreign) > len(self._foreign_said) else []:
+            if key not in self._foreign_said:
+                self._foreign_said.add(key)
+                url = self.hub.links[key[0]].url
+                self._event("", "foreign_sysid", f"{url}: sysid {key[1]} is not in the fleet: ignored ({count} so far)")
         for vehicle in self._all():
             vehicle.update(now)
         return now
@@ -281,7 +296,7 @@ class MavlinkBackend(Backend):
             while True:
                 now = self._update()
                 for uav, vehicle in self.vehicles.items():
-                    if vehicle.stage is Stage.GROUND and uav not in told:
+                    if vehicle.stage is Stage.GROUND and uav not in told and self._clear_to_climb(uav, told, altitudes):
                         vehicle.takeoff(altitudes[uav])
                         told.add(uav)
                     elif vehicle.stage is Stage.FLYING:
@@ -317,6 +332,32 @@ class MavlinkBackend(Backend):
                 for key, n in said.items()
             ]
 
+    def _clear_to_climb(self, uav: str, told: set[str], altitudes: dict[str, float]) -> bool:
+        """Vehicles on one spot (SITL's copters share a home) take off one after the other
+        (docs/safety.md): the one bound highest first, each once the last is a layer up, so that
+        none climbs through another."""
+        separation = self.config.safety.min_separation_m
+        me = self.vehicles[uav]
+        if separation <= 0.0 or not me.position_seen:
+            return True
+        ids = list(self.vehicles)
+        position = self.telemetry().position
+        here = position[ids.index(uav)]
+        for other, vehicle in self.vehicles.items():
+            if other == uav or not vehicle.position_seen:
+                continue
+            if float(np.hypot(*(position[ids.index(other)] - here))) >= separation:
+                continue
+            if other in told and vehicle.stage is not Stage.FLYING and vehicle.rel_alt < ALTITUDE_GAP_M + 1.0:
+                return False  # still low on the way up: the next waits for a layer between them
+            if (
+                other not in told
+                and vehicle.stage is Stage.GROUND
+                and (altitudes[other], other) > (altitudes[uav], uav)
+            ):
+                return False  # bound higher: it goes first
+        return True
+
     def _not_ready(self) -> str:
         parts = []
         now = self.clock()
@@ -348,6 +389,34 @@ class MavlinkBackend(Backend):
         while self.clock() < end and any(v._task is not None for v in self.vehicles.values()):
             self._update()
             time.sleep(0.01)
+
+    def link_report(self) -> dict[str, object]:
+        """What was heard and not believed, per link and per vehicle (the summary's ``links``)."""
+        foreign = [
+            {"endpoint": self.hub.links[index].url, "sysid": sysid, "messages": count}
+            for (index, sysid), count in sorted(list(self.hub.foreign.items()))
+        ]
+        sources = [
+            {
+                "endpoint": link.url,
+                "uav": self._owner.get((link.url, sysid), ""),
+                "address": f"{address[0]}:{address[1]}",
+                "messages": count,
+            }
+            for link in self.links.values()
+            for (sysid, address), count in sorted(list(link.foreign_sources.items()))
+        ]
+        statustext = {v.id: sum(v.statustext_suppressed.values()) for v in self._all() if v.statustext_suppressed}
+        return {
+            "signing": self._signing_key is not None,
+            "unsigned_dropped": sum(link.unsigned for link in self.links.values()),
+            "bad_signature_dropped": sum(link.bad_signatures for link in self.links.values()),
+            "foreign_sysids": foreign,
+            "foreign_sources": sources,
+            "foreign_source_messages": sum(link.foreign_source_total for link in self.links.values()),
+            "statustext_suppressed": statustext,
+            "bad_frames": sum(link.bad_data for link in self.links.values()),
+        }
 
     def close(self) -> None:
         self.hub.stop()

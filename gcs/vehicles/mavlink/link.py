@@ -14,19 +14,28 @@ takes one client, is not listening until the instance has started, and closes wh
 instance stops or restarts, so a refused or closed connection is a link to try again, in the
 background, with backoff; pymavlink's TCP transport retries by sleeping in the caller's
 thread and breaks when the peer goes away.
+
+Only the fleet is heard and spoken to (docs/safety.md): a fleet system id is bound to the first
+address it is heard from on a UDP link (on a ``udpout`` link, to the address gcs sends to), and
+what another address sends under that id is dropped and counted, until the bound one has been
+silent for ``rebind_after_s`` (a vehicle restarted on a new port). Every vehicle's messages go to
+its bound address only; a system id not in the fleet gets nothing. With a signing key, every
+message out is signed (MAVLink 2) and what comes in unsigned or wrongly signed is dropped and
+counted.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import os
 import select
 import socket
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -39,9 +48,12 @@ Handler = Callable[[Any], None]
 RETRY_FIRST_S = 0.5  # a refused or closed TCP connection is tried again after this...
 RETRY_MAX_S = 5.0  # ... doubling up to this
 OUTBOX_MAX_BYTES = 1 << 16  # a TCP peer that does not read: what is queued beyond this is dropped
-PEER_FORGET_S = 10.0  # a udpin sender silent this long is no longer sent to (a vehicle that moved port)
-MAX_PEERS = 64  # ... and at most this many are: the most recently heard
+REBIND_AFTER_S = 10.0  # a bound address silent this long may be replaced (default; the backend's: the link timeout)
+MAX_FOREIGN_SOURCES = 256  # (sysid, address) pairs counted one by one; beyond, only the total
 READ_BATCH = 256  # datagrams read per wake-up, so one flooded link cannot starve the others
+SIGNING_EPOCH = 1_420_070_400  # MAVLink 2 signing's timestamps count 10 us units from 2015-01-01
+
+Address = tuple[str, int]
 
 
 def _host_port(text: str, url: str) -> tuple[str, int]:
@@ -186,14 +198,14 @@ class TcpTransport:
 
 
 class UdpTransport:
-    """A UDP socket of gcs's own: ``udpin:`` listens (and answers every recent sender),
-    ``udpout:`` sends to one address. Always up.
+    """A UDP socket of gcs's own: ``udpin:`` listens, ``udpout:`` sends to one address. Always up.
 
     pymavlink's UDP transports do not fit a ground station: ``udpin`` binds with SO_REUSEADDR,
-    so a second program on the port takes the first one's vehicles, and it adds every sender to
-    a set the reader thread grows while the control thread iterates it to send. Here the peers
-    are a dict guarded by a lock, forgotten after PEER_FORGET_S of silence and at most
-    MAX_PEERS, and the socket is bound exclusively: a port in use is an error at start.
+    so a second program on the port takes the first one's vehicles, and it sends to every
+    address it ever heard, from a set the reader thread grows while the control thread iterates
+    it. Here the socket is bound exclusively (a port in use is an error at start), each datagram
+    comes with its sender, and a write goes to the addresses given (``Link`` says which: those
+    its vehicles are bound to).
     """
 
     generation = 0
@@ -212,16 +224,14 @@ class UdpTransport:
         try:
             if self.listening:
                 self.sock.bind((host, port))
-                self._fixed: tuple[str, int] | None = None
+                self.fixed: Address | None = None
             else:
                 self.sock.bind(("0.0.0.0", 0))
-                self._fixed = (socket.gethostbyname(host), port)
+                self.fixed = (socket.gethostbyname(host), port)
         except OSError:
             self.sock.close()
             raise
         self.sock.setblocking(False)
-        self._lock = threading.Lock()
-        self._peers: dict[tuple[str, int], float] = {}  # address -> last heard (udpin)
         self.events: deque[tuple[str, str]] = deque(maxlen=1)
         self.dropped_datagrams = 0
 
@@ -237,21 +247,9 @@ class UdpTransport:
     def on_writable(self) -> None:
         """Never asked for."""
 
-    @property
-    def peers(self) -> list[tuple[str, int]]:
-        """Where a write goes: the fixed address (udpout), or every sender heard lately (udpin)."""
-        if self._fixed is not None:
-            return [self._fixed]
-        now = self.clock()
-        with self._lock:
-            for address in [a for a, t in self._peers.items() if now - t > PEER_FORGET_S]:
-                del self._peers[address]
-            return list(self._peers)
-
-    def read_datagrams(self) -> list[bytes]:
-        """Every datagram waiting (at most READ_BATCH), noting who sent each."""
-        out: list[bytes] = []
-        now = self.clock()
+    def read_datagrams(self) -> list[tuple[bytes, Address]]:
+        """Every datagram waiting (at most READ_BATCH), each with its sender."""
+        out: list[tuple[bytes, Address]] = []
         for _ in range(READ_BATCH):
             try:
                 data, address = self.sock.recvfrom(65536)
@@ -259,20 +257,15 @@ class UdpTransport:
                 break
             except OSError:  # an ICMP "port unreachable" from an earlier send: nothing to read
                 break
-            if self.listening:
-                with self._lock:
-                    self._peers.pop(address, None)  # re-inserted last: the dict is oldest-first
-                    self._peers[address] = now
-                    while len(self._peers) > MAX_PEERS:
-                        del self._peers[next(iter(self._peers))]
-            out.append(data)
+            out.append((data, address))
         return out
 
     def read(self) -> bytes:
-        return b"".join(self.read_datagrams())
+        return b"".join(data for data, _ in self.read_datagrams())
 
-    def write(self, buf: bytes) -> None:
-        for address in self.peers:
+    def write(self, buf: bytes, addresses: Sequence[Address] = ()) -> None:
+        """To the fixed address (udpout), or to each of ``addresses`` (udpin)."""
+        for address in [self.fixed] if self.fixed is not None else addresses:
             try:
                 self.sock.sendto(buf, address)
             except OSError:  # a full buffer, an unreachable peer: lost, as over a radio
@@ -294,24 +287,80 @@ def open_transport(url: str) -> TcpTransport | UdpTransport:
     raise ValueError(f"{url!r}: gcs flies udpin:, udpout: and tcp: endpoints")
 
 
+def signing_timestamp(now: float | None = None) -> int:
+    """MAVLink 2 signing's clock: 10 us units since 2015-01-01 (from the wall clock)."""
+    return int(max(0.0, (time.time() if now is None else now) - SIGNING_EPOCH) * 100_000)
+
+
+class _Parser(mavlink.MAVLink):
+    """pymavlink's parser, but a wrongly signed message leaves the stream's timestamp alone.
+
+    pymavlink stores a signed message's timestamp for replay protection before it checks the
+    signature: one forged frame with a timestamp far ahead would make every genuine message of
+    that (link, system, component) stream look like a replay.
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        streams = self.signing.stream_timestamps
+        before = streams.get(key)
+        ok = bool(super().check_signature(msgbuf, srcSystem, srcComponent))
+        if not ok:
+            if before is None:
+                streams.pop(key, None)
+            else:
+                streams[key] = before
+        return ok
+
+
 class Link:
     """One MAVLink endpoint (a connection string), shared by the vehicles on it."""
 
-    def __init__(self, url: str, source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID) -> None:
+    def __init__(
+        self,
+        url: str,
+        source_system: int = GCS_SYSTEM_ID,
+        source_component: int = GCS_COMPONENT_ID,
+        signing_key: bytes | None = None,
+        rebind_after_s: float = REBIND_AFTER_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.url = url
         self.transport = open_transport(url)
+        self.clock = clock
+        self.signing_key = signing_key
+        self.rebind_after_s = rebind_after_s
         self._encoder = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        if signing_key is not None:
+            self._encoder.signing.secret_key = signing_key
+            self._encoder.signing.sign_outgoing = True
+            # The link id tells gcs's links apart to a vehicle's replay protection.
+            self._encoder.signing.link_id = int(hashlib.sha256(url.encode()).digest()[0])
+            self._encoder.signing.timestamp = signing_timestamp()
+        self.unsigned = 0  # messages dropped for coming unsigned while signing is on
+        self.bad_signatures = 0  # ... or signed with another key (or replayed)
         self._parser = self._new_parser()
         self._generation = self.transport.generation
         self._lock = threading.Lock()
+        self._bound: dict[int, list[Any]] = {}  # sysid -> [address, last heard]
+        self.foreign_sources: dict[tuple[int, Address], int] = {}  # (sysid, address) -> messages dropped
+        self.foreign_source_total = 0
+        self.notices: deque[tuple[int, str, str]] = deque(maxlen=256)  # (sysid, kind, detail) to report
         self.bytes_in = self.bytes_out = 0
         self.bad_data = 0
 
-    @staticmethod
-    def _new_parser() -> mavlink.MAVLink:
-        parser = mavlink.MAVLink(None)
+    def _new_parser(self) -> mavlink.MAVLink:
+        parser = _Parser(None)
         parser.robust_parsing = True
+        if self.signing_key is not None:
+            parser.signing.secret_key = self.signing_key
+            parser.signing.timestamp = signing_timestamp()  # a new stream far older is a replay
+            parser.signing.allow_unsigned_callback = self._refuse_unsigned
         return parser
+
+    def _refuse_unsigned(self, parser: Any, message_id: int) -> bool:
+        # pymavlink asks this for an unsigned message, and for a wrongly signed one too.
+        return False
 
     @property
     def up(self) -> bool:
@@ -320,13 +369,17 @@ class Link:
 
     def read(self) -> list[Any]:
         """Every whole message in what has arrived (never blocks: the selector said there is data)."""
+        return [message for _, message in self.read_from()]
+
+    def read_from(self) -> list[tuple[Address | None, Any]]:
+        """Every whole message that has arrived, with its sender's address (None over TCP)."""
         if isinstance(self.transport, UdpTransport):
-            messages: list[Any] = []
-            for datagram in self.transport.read_datagrams():
+            messages: list[tuple[Address | None, Any]] = []
+            for datagram, address in self.transport.read_datagrams():
                 # A datagram holds whole frames: what a truncated one leaves must not swallow
                 # the start of the next datagram, so every datagram is parsed from a clean state.
                 self.bytes_in += len(datagram)
-                messages += self._parse(datagram)
+                messages += [(address, m) for m in self._parse(datagram)]
                 if self._parser.buf_len() > 0:
                     self.bad_data += 1
                     self._reset_parser()
@@ -338,12 +391,18 @@ class Link:
         if not data:
             return []
         self.bytes_in += len(data)
-        return self._parse(data)
+        return [(None, m) for m in self._parse(data)]
 
     def _parse(self, data: bytes) -> list[Any]:
+        signing = self._parser.signing
+        bad_before = signing.badsig_count
         messages = self._parser.parse_buffer(data) or []
         good = [m for m in messages if m.get_type() != "BAD_DATA"]
-        self.bad_data += len(messages) - len(good)
+        refused = sum(1 for m in messages if m.get_type() == "BAD_DATA" and "signature" in str(m.reason).lower())
+        bad_signatures = signing.badsig_count - bad_before
+        self.bad_signatures += bad_signatures
+        self.unsigned += max(0, refused - bad_signatures)
+        self.bad_data += len(messages) - len(good) - refused
         return good
 
     def _reset_parser(self) -> None:
@@ -353,12 +412,62 @@ class Link:
         parser.expected_length = mavlink.HEADER_LEN_V1 + 2
         parser.have_prefix_error = False
 
-    def send(self, message: Any) -> None:
-        """Encode with gcs's own system id and a fresh sequence number, and write."""
+    def admit(self, sysid: int, address: Address | None, now: float | None = None) -> bool:
+        """May a message from ``address`` speak for fleet system ``sysid``? Binds the id to its
+        first address (udpout: only the address gcs sends to); counts and reports the others."""
+        if address is None:  # TCP: the one peer gcs connected to
+            return True
+        now = self.clock() if now is None else now
+        fixed = getattr(self.transport, "fixed", None)
         with self._lock:
+            bound = self._bound.get(sysid)
+            if fixed is not None:
+                ok = address == fixed
+            elif bound is None or bound[0] == address:
+                ok = True
+            elif now - bound[1] > self.rebind_after_s:  # the old one is gone: a restart on a new port
+                self.notices.append((sysid, "rebound", f"now {_text(address)} (was {_text(bound[0])}, silent)"))
+                ok = True
+            else:
+                ok = False
+            if ok:
+                if bound is None or bound[0] != address:
+                    self._bound[sysid] = [address, now]
+                else:
+                    bound[1] = now
+                return True
+            self.foreign_source_total += 1
+            key = (sysid, address)
+            if key in self.foreign_sources or len(self.foreign_sources) < MAX_FOREIGN_SOURCES:
+                count = self.foreign_sources.get(key, 0) + 1
+                self.foreign_sources[key] = count
+                if count == 1:
+                    owner = _text(fixed if fixed is not None else self._bound[sysid][0])
+                    self.notices.append(
+                        (sysid, "foreign_source", f"{_text(address)} claims sysid {sysid} (bound to {owner}): ignored")
+                    )
+            return False
+
+    def bound_address(self, sysid: int) -> Address | None:
+        with self._lock:
+            bound = self._bound.get(sysid)
+            return None if bound is None else bound[0]
+
+    def send(self, message: Any, sysid: int | None = None) -> None:
+        """Encode with gcs's own system id and a fresh sequence number, and write: to the
+        address ``sysid`` is bound to (nowhere while it is not), or to every bound one."""
+        with self._lock:
+            if sysid is not None:
+                bound = self._bound.get(sysid)
+                addresses = [] if bound is None else [bound[0]]
+            else:
+                addresses = list(dict.fromkeys(b[0] for b in self._bound.values()))
             buf = message.pack(self._encoder)
             self._encoder.seq = (self._encoder.seq + 1) % 256
-            self.transport.write(buf)
+            if isinstance(self.transport, UdpTransport):
+                self.transport.write(buf, addresses)
+            else:
+                self.transport.write(buf)
             self.bytes_out += len(buf)
 
     @property
@@ -370,6 +479,10 @@ class Link:
         self.transport.close()
 
 
+def _text(address: Address) -> str:
+    return f"{address[0]}:{address[1]}"
+
+
 class LinkHub:
     """Reads every link in one thread and hands each message to the handler of its sender."""
 
@@ -378,6 +491,7 @@ class LinkHub:
         self._routes: dict[tuple[int, int], Handler] = {}  # (link index, sysid) -> handler
         self.unknown: deque[tuple[str, int, int]] = deque(maxlen=64)  # (url, sysid, compid) heard but not ours
         self._seen_unknown: set[tuple[int, int]] = set()
+        self.foreign: dict[tuple[int, int], int] = {}  # (link index, sysid not in the fleet) -> messages ignored
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavlink-reader", daemon=True)
         self.messages = 0
@@ -424,15 +538,22 @@ class LinkHub:
         for fd in ready_r:
             index = readable[fd]
             link = self.links[index]
-            for message in link.read():
-                self._dispatch(index, link, message)
+            for address, message in link.read_from():
+                self._dispatch(index, link, message, address)
 
-    def _dispatch(self, index: int, link: Link, message: Any) -> None:
+    def _dispatch(self, index: int, link: Link, message: Any, address: Address | None = None) -> None:
         self.messages += 1
         sysid = message.get_srcSystem()
         handler = self._routes.get((index, sysid))
         if handler is not None:
-            handler(message)
-        elif (index, sysid) not in self._seen_unknown and sysid != GCS_SYSTEM_ID:
-            self._seen_unknown.add((index, sysid))
+            if link.admit(sysid, address):
+                handler(message)
+            return
+        if sysid == GCS_SYSTEM_ID:  # another ground station: not a vehicle, and not ours to answer
+            return
+        key = (index, sysid)
+        if key in self.foreign or len(self.foreign) < MAX_FOREIGN_SOURCES:
+            self.foreign[key] = self.foreign.get(key, 0) + 1
+        if key not in self._seen_unknown:
+            self._seen_unknown.add(key)
             self.unknown.append((link.url, sysid, message.get_srcComponent()))

@@ -79,6 +79,10 @@ STREAMS_AGAIN_S = 3.0  # heard, but no position for this long: ask for the strea
 SLOW_STREAM_SHARE = 0.25
 MAX_SLOW_AGAIN_S = 60.0  # a stream that stays slow is asked for again at most this seldom
 STREAM_RETRIES = 1  # resends of a stream request (then, if it stays slow or does not come, asked again)
+# STATUSTEXT becomes an event at most this often per component (a burst of STATUSTEXT_BURST, then
+# one a second); the rest are counted: no sender floods the events, the record or the loop.
+STATUSTEXT_BURST = 10
+STATUSTEXT_PER_S = 1.0
 FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
 
 
@@ -172,6 +176,8 @@ class MavlinkVehicle(Vehicle):
         self._slow_again_s = STREAMS_AGAIN_S
         self.stream_requests = 0  # how often the streams were asked for (a slow one: again)
         self._takeoff_pending: float | None = None  # asked to take off before it was found
+        self._statustext_tokens: dict[int, tuple[float, float]] = {}  # component -> (tokens, when)
+        self.statustext_suppressed: dict[int, int] = {}  # component -> STATUSTEXT not reported
 
     # -- telemetry ------------------------------------------------------------------------
 
@@ -186,9 +192,11 @@ class MavlinkVehicle(Vehicle):
         if kind == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
             text = text.rstrip("\x00").strip()
-            self.statustext.append((now, m.severity, text))
-            if m.severity <= mavlink.MAV_SEVERITY_WARNING:
-                self._events(self.id, "statustext", text)
+            if component == self.compid:  # a refusal's reason is the autopilot's own
+                self.statustext.append((now, m.severity, text))
+            if m.severity <= mavlink.MAV_SEVERITY_WARNING and self._statustext_allowed(component, now):
+                said = text if component == self.compid else f"[component {component}] {text}"
+                self._events(self.id, "statustext", said)
             return
         if component != self.compid:
             return
@@ -248,6 +256,25 @@ class MavlinkVehicle(Vehicle):
             self._acks[m.command] = m.result
             self._ack_arrived[m.command] = arrived
         self.last_heard = now  # only what was accepted keeps the link alive
+
+    def _statustext_allowed(self, component: int, now: float) -> bool:
+        """A token bucket per component: STATUSTEXT_BURST at once, then STATUSTEXT_PER_S."""
+        tokens, at = self._statustext_tokens.get(component, (float(STATUSTEXT_BURST), now))
+        tokens = min(float(STATUSTEXT_BURST), tokens + (now - at) * STATUSTEXT_PER_S)
+        if tokens >= 1.0:
+            self._statustext_tokens[component] = (tokens - 1.0, now)
+            return True
+        self._statustext_tokens[component] = (tokens, now)
+        suppressed = self.statustext_suppressed.get(component, 0) + 1
+        self.statustext_suppressed[component] = suppressed
+        if suppressed == 1:
+            self._events(
+                self.id,
+                "statustext_flood",
+                f"component {component} sends more than {STATUSTEXT_PER_S:g} STATUSTEXT a second:"
+                " the rest are counted, not reported",
+            )
+        return False
 
     def _plausible_move(self, m: Any, now: float) -> bool:
         """A position no vehicle could have flown to since the last one (a GPS glitch, a bad
@@ -507,12 +534,12 @@ class MavlinkVehicle(Vehicle):
             0.0,
             0.0,
         )
-        self.link.send(message)
+        self.link.send(message, self.sysid)
         self._setpoint_sent_at = self.clock()
 
     def _send_command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.link.send(self.link.encoder.command_long_encode(self.sysid, self.compid, command, 0, *p))
+        self.link.send(self.link.encoder.command_long_encode(self.sysid, self.compid, command, 0, *p), self.sysid)
 
     # -- tasks --------------------------------------------------------------------------------
 
@@ -665,7 +692,8 @@ class MavlinkVehicle(Vehicle):
             self.link.send(
                 self.link.encoder.request_data_stream_encode(
                     self.sysid, self.compid, mavlink.MAV_DATA_STREAM_ALL, max(1, round(self.telemetry_hz)), 1
-                )
+                ),
+                self.sysid,
             )
 
     def _takeoff_task(self, altitude: float) -> Task:

@@ -1,0 +1,52 @@
+"""Vehicles that share a spot take off one after the other (issue: keep the fleet apart): SITL's
+copters share a home, and climbing together they flew 0.0 m apart."""
+
+from __future__ import annotations
+
+from gcs.config import load_fleet
+from gcs.vehicles.mavlink.backend import MavlinkBackend
+from gcs.vehicles.mavlink.vehicle import Stage
+
+from .env import fleet_file, free_port
+
+
+def test_vehicles_on_one_spot_climb_highest_first_each_a_layer_after_the_last(tmp_path):
+    port = free_port()
+    uavs = [
+        {"id": f"uav{k}", "endpoint": f"udpin:127.0.0.1:{port}", "sysid": k, "altitude": 10.0 + 3.0 * k}
+        for k in (1, 2, 3)
+    ]
+    uavs.append({"id": "far", "endpoint": f"udpin:127.0.0.1:{port}", "sysid": 4, "altitude": 40.0})
+    backend = MavlinkBackend(load_fleet(fleet_file(tmp_path, uavs)))
+    try:
+        origin = backend.config.origin
+        for uav, vehicle in backend.vehicles.items():
+            vehicle.position_seen = True
+            vehicle.lat, vehicle.lon = origin.lat + (0.001 if uav == "far" else 0.0), origin.lon
+            vehicle.alt_amsl, vehicle.rel_alt = origin.alt, 0.0
+            vehicle.stage = Stage.GROUND
+        altitudes = {u["id"]: u["altitude"] for u in uavs}
+        told: set[str] = set()
+        clear = {uav: backend._clear_to_climb(uav, told, altitudes) for uav in backend.vehicles}
+        assert clear == {"uav1": False, "uav2": False, "uav3": True, "far": True}  # highest first; 110 m away
+        told |= {"uav3", "far"}
+        backend.vehicles["uav3"].stage = Stage.TAKEOFF
+        backend.vehicles["uav3"].rel_alt = 2.0
+        assert not backend._clear_to_climb("uav2", told, altitudes)  # uav3 is still low
+        backend.vehicles["uav3"].rel_alt = 4.5
+        assert backend._clear_to_climb("uav2", told, altitudes)  # a layer up: the next goes
+        assert not backend._clear_to_climb("uav1", told, altitudes)  # but not two at once
+    finally:
+        backend.close()
+
+
+def test_with_no_separation_asked_all_climb_at_once(tmp_path):
+    port = free_port()
+    uavs = [{"id": f"uav{k}", "endpoint": f"udpin:127.0.0.1:{port}", "sysid": k} for k in (1, 2)]
+    backend = MavlinkBackend(load_fleet(fleet_file(tmp_path, uavs), ["safety.min_separation_m=0"]))
+    try:
+        for vehicle in backend.vehicles.values():
+            vehicle.position_seen, vehicle.stage = True, Stage.GROUND
+        assert all(backend._clear_to_climb(uav, set(), {"uav1": 10.0, "uav2": 13.0}) for uav in backend.vehicles)
+    finally:
+        backend.close()

@@ -1,0 +1,111 @@
+"""Separation by buffered Voronoi cells (gcs.separation): the limits, by hand and as a property."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.separation import (
+    PART_S,
+    Stopping,
+    braking_speed,
+    buffered_cell_faces,
+    closest_approach,
+    closest_feasible,
+    limit_to_buffered_cells,
+)
+
+
+def test_a_face_is_half_the_gap_less_the_radius_away():
+    i, j, normal, distance = buffered_cell_faces(np.array([[0.0, 0.0], [10.0, 0.0]]), radius=2.5)
+    assert i.tolist() == [0, 1] and j.tolist() == [1, 0]
+    np.testing.assert_allclose(normal, [[1.0, 0.0], [-1.0, 0.0]])
+    np.testing.assert_allclose(distance, [2.5, 2.5])
+
+
+def test_coincident_uavs_are_parted_in_opposite_directions():
+    _, _, normal, distance = buffered_cell_faces(np.zeros((2, 2)), radius=2.5)
+    np.testing.assert_allclose(normal[0], -normal[1])
+    np.testing.assert_allclose(distance, [-2.5, -2.5])
+
+
+def test_the_braking_speed_stops_at_the_face():
+    reaction, accel = 0.5, 3.0
+    for d in (0.5, 2.0, 10.0, 40.0):
+        v = float(braking_speed(np.array(d), np.array(reaction), np.array(accel)))
+        assert Stopping(reaction, accel).distance(v) == pytest.approx(d)
+    assert float(braking_speed(np.array(4.0), np.array(0.02), np.array(math.inf))) == pytest.approx(200.0)
+    assert float(braking_speed(np.array(-1.0), np.array(0.5), np.array(3.0))) == pytest.approx(
+        -1.0 / max(0.5, PART_S)
+    )  # apart
+
+
+def test_the_closest_feasible_command_by_hand():
+    wanted = np.array([3.0, 1.0])
+    # One face along x at 1 m/s: the command keeps its y, loses x down to 1.
+    np.testing.assert_allclose(closest_feasible(wanted, np.array([[1.0, 0.0]]), np.array([1.0])), [1.0, 1.0])
+    # A corner: x <= 1 and y <= 0.5.
+    both = closest_feasible(wanted, np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([1.0, 0.5]))
+    np.testing.assert_allclose(both, [1.0, 0.5])
+    # Already allowed: unchanged.
+    np.testing.assert_allclose(closest_feasible(wanted, np.array([[1.0, 0.0]]), np.array([5.0])), wanted)
+
+
+def test_far_apart_uavs_fly_the_controllers_command_unchanged():
+    positions = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0]])
+    command = np.array([[10.0, 0.0], [-10.0, 0.0], [0.0, -10.0]])
+    n = len(positions)
+    held = limit_to_buffered_cells(command, positions, 2.5, np.full(n, 0.02), np.full(n, math.inf), np.full(n, 15.0))
+    np.testing.assert_array_equal(held, command)
+
+
+@pytest.mark.parametrize("lag", [0, 15])
+def test_uavs_sent_at_each_other_never_come_closer_than_the_separation(lag):
+    """The property: commands that would collide (every UAV at full speed towards one point),
+    flown by a vehicle that takes each setpoint ``lag`` ticks late, keep every pair at least
+    2 r apart when the cells are built on the stopping points (the position plus the setpoints
+    still queued)."""
+    rng = np.random.default_rng(7)
+    n, radius, dt, top = 8, 2.5, 0.02, 12.0
+    position = rng.uniform(-60.0, 60.0, (n, 2))
+    queue = [np.zeros((n, 2))] * lag
+    closest = math.inf
+    for _ in range(1500):
+        goal = -position
+        wanted = top * goal / np.maximum(np.hypot(goal[:, 0], goal[:, 1]), 1e-9)[:, None]
+        stop_at = position + dt * sum(queue, np.zeros((n, 2)))
+        held = limit_to_buffered_cells(wanted, stop_at, radius, np.full(n, dt), np.full(n, math.inf), np.full(n, top))
+        queue.append(held)
+        position = position + queue.pop(0) * dt
+        closest = min(closest, float(closest_approach(position)[2].min()))
+    assert closest >= 2.0 * radius - 1e-6
+    assert float(np.hypot(position[:, 0], position[:, 1]).max()) < 20.0  # and they did gather
+
+
+def test_an_acceleration_limited_vehicle_brakes_in_time():
+    """Two UAVs head-on at 12 m/s, braking at 3 m/s^2: the limit starts slowing them early
+    enough (the stopping distance is v dt + v^2 / 2a)."""
+    dt, accel, radius, top = 0.02, 3.0, 2.5, 12.0
+    position = np.array([[-100.0, 0.0], [100.0, 0.0]])
+    velocity = np.array([[top, 0.0], [-top, 0.0]])
+    closest = math.inf
+    for _ in range(2000):
+        wanted = np.array([[top, 0.0], [-top, 0.0]])
+        # The stopping point of a vehicle now at ``velocity``: its braking distance ahead.
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        stop_at = position + velocity * (speed / (2.0 * accel))[:, None]
+        held = limit_to_buffered_cells(wanted, stop_at, radius, np.full(2, dt), np.full(2, accel), np.full(2, top))
+        change = held - velocity
+        size = np.maximum(np.hypot(change[:, 0], change[:, 1]), 1e-12)
+        velocity = velocity + change * np.minimum(1.0, accel * dt / size)[:, None]
+        position = position + velocity * dt
+        closest = min(closest, float(closest_approach(position)[2].min()))
+    assert 2.0 * radius - 0.05 <= closest < 2.0 * radius + 1.0  # kept apart, and not far more
+
+
+def test_closest_approach_lists_every_pair_once():
+    a, b, d = closest_approach(np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]]))
+    assert list(zip(a.tolist(), b.tolist(), strict=True)) == [(0, 1), (0, 2), (1, 2)]
+    np.testing.assert_allclose(d, [5.0, 1.0, math.hypot(3.0, 3.0)])
