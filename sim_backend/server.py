@@ -14,6 +14,7 @@ import math
 import selectors
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -230,6 +231,12 @@ class SimFleet:
             self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
         self.t_sim = started
         self.steps = 0
+        # close_port from another thread (a test's) is done by the sim's own, between two steps:
+        # the socket must not be closed under its select or recv.
+        self._requests: list[tuple[str, float, threading.Event]] = []
+        self._running = False
+        for endpoint in self.endpoints.values():  # with signing on, what comes in is checked
+            endpoint.parser = _parser(self.signing_key)
 
     def _sign(self, vehicle: SimAutopilot) -> None:
         """With a key, the vehicle signs all it sends (its own link id, as each autopilot has)."""
@@ -350,6 +357,13 @@ class SimFleet:
 
     def run_once(self, now: float) -> None:
         """Receive until the next physics step is due; then integrate and send what is due."""
+        while self._requests:
+            url, seconds, done = self._requests.pop(0)
+            self._close_port(url, seconds)
+            done.set()
+        self._run_once(now)
+
+    def _run_once(self, now: float) -> None:
         next_step = self.t_sim + self.physics_dt
         while True:
             timeout = next_step - self.clock()
@@ -433,13 +447,26 @@ class SimFleet:
         return self.vehicles[0].started if self.vehicles else 0.0
 
     def run(self, stop: Callable[[], bool], until: float = math.inf) -> None:
-        while not stop() and self.clock() < until:
-            self.run_once(self.clock())
+        self._running = True
+        try:
+            while not stop() and self.clock() < until:
+                self.run_once(self.clock())
+        finally:
+            self._running = False
 
     def close_port(self, url: str, seconds: float) -> None:
         """A TCP endpoint closes, as SITL's port does when its instance stops or restarts: the
         connection and the listening socket go, and come back ``seconds`` later with the vehicles'
         stream requests forgotten (a GCS must ask again)."""
+        if not self._running:
+            self._close_port(url, seconds)
+            return
+        done = threading.Event()
+        self._requests.append((url, seconds, done))  # done by the sim's thread, at its next step
+        if not done.wait(timeout=10.0):
+            raise TimeoutError(f"{url}: the sim did not close the port within 10 s")
+
+    def _close_port(self, url: str, seconds: float) -> None:
         endpoint = self.endpoints[url]
         if not endpoint.tcp or endpoint.listener is None:
             raise ValueError(f"{url}: only a TCP endpoint closes its port")
@@ -459,7 +486,7 @@ class SimFleet:
                 endpoint.closed_until = None
                 reopened = open_endpoint(endpoint.url)
                 endpoint.sock = endpoint.listener = reopened.listener
-                endpoint.parser = _parser()
+                endpoint.parser = _parser(self.signing_key)
                 self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
 
     def silence(self, sysid: int, seconds: float) -> None:

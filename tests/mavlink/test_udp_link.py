@@ -26,14 +26,7 @@ def frame(sysid: int = 1, seq: int = 0) -> bytes:
 
 def received(link: Link, expected: int, timeout: float = 5.0) -> list:
     """Read the link until ``expected`` messages came (bounded by select's timeout)."""
-    fd = link.transport.fileno()
-    out: list = []
-    while len(out) < expected:
-        ready, _, _ = select.select([fd], [], [], timeout)
-        if not ready:
-            break
-        out += link.read()
-    return out
+    return [message for _, message in _read_from(link, expected, timeout)]
 
 
 def test_new_senders_while_the_control_thread_sends_never_raise():
@@ -108,6 +101,7 @@ def test_a_udpout_link_believes_only_the_address_it_sends_to():
 
 
 def _read_from(link: Link, expected: int, timeout: float = 5.0) -> list:
+    """(sender, message) pairs, until ``expected`` came (bounded by select's timeout)."""
     fd = link.transport.fileno()
     out: list = []
     while len(out) < expected:
