@@ -368,14 +368,43 @@ class SigningConfig(Strict):
         return self
 
 
+class FenceConfig(Strict):
+    """Where the fleet may fly: a polygon and an altitude band (docs/safety.md)."""
+
+    enabled: bool = Field(default=True, description="hold every setpoint inside the fence; report who is outside")
+    margin_m: NonNegativeFloat = Field(
+        default=20.0, le=MAX_COORDINATE_M, description="the fence is the flood region grown by this much, m"
+    )
+    geojson: str | None = Field(
+        default=None,
+        min_length=1,
+        description="a fixed fence polygon (GeoJSON, lon/lat) instead, relative to the fleet file",
+    )
+    min_altitude_m: NonNegativeFloat = Field(
+        default=2.0, le=MAX_ALTITUDE_M, description="the altitude band's floor for flying UAVs, m"
+    )
+    max_altitude_m: Altitude | None = Field(
+        default=None, description="the altitude band's ceiling, m (none: no ceiling)"
+    )
+
+    @model_validator(mode="after")
+    def _band(self) -> FenceConfig:
+        if self.max_altitude_m is not None and self.max_altitude_m <= self.min_altitude_m:
+            raise ValueError(
+                f"max_altitude_m: {self.max_altitude_m:g} m is not above min_altitude_m ({self.min_altitude_m:g} m)"
+            )
+        return self
+
+
 class SafetyConfig(Strict):
-    """Separation between the fleet's UAVs (docs/safety.md)."""
+    """Separation between the fleet's UAVs and the fence (docs/safety.md)."""
 
     min_separation_m: NonNegativeFloat = Field(
         default=5.0,
         le=1000.0,
         description="no two covering UAVs closer than this in the plane (0: not enforced)",
     )
+    fence: FenceConfig = FenceConfig()
 
 
 class MavlinkConfig(Strict):
@@ -498,6 +527,23 @@ class FleetConfig(Strict):
                 )
             if away < 0:
                 raise ValueError(f"battery.schedule: event at t={event.at} returns more UAVs than have left")
+        return self
+
+    @model_validator(mode="after")
+    def _altitudes_in_band(self) -> FleetConfig:
+        """Every UAV is bound to an altitude inside the fence's band: none is sent out of it."""
+        fence = self.safety.fence
+        if not fence.enabled:
+            return self
+        for index in range(len(self.uavs)):
+            altitude = self.uav_altitude(index)
+            low, high = fence.min_altitude_m, fence.max_altitude_m
+            if altitude < low or (high is not None and altitude > high):
+                band = f"{low:g}-{high:g} m" if high is not None else f"above {low:g} m"
+                raise ValueError(
+                    f"uavs.{index}.altitude: {self.uavs[index].id!r} flies at {altitude:g} m, outside the fence's"
+                    f" altitude band ({band}, safety.fence)"
+                )
         return self
 
     @model_validator(mode="after")
@@ -810,6 +856,10 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
     _resolve_region_files(data, path.parent)
     config = validate(data, str(path), keys)
     signing_key(config, _blame(str(path), "mavlink.signing", keys))  # a key that cannot be read: now
+    if config.safety.fence.enabled and config.safety.fence.geojson is not None:  # read and checked now
+        from gcs.regions import build_fence
+
+        build_fence(config, _blame(str(path), "safety.fence.geojson", keys))
     if config.region.polygon is None:  # GeoJSON outlines: read and checked now, not mid-run
         from gcs.regions import build_region
 
@@ -884,11 +934,15 @@ def _check_region_files(config: FleetConfig, source: str) -> None:
 
 
 def _resolve_region_files(data: dict[str, Any], base: Path) -> None:
-    """GeoJSON paths in the region section (and the signing key's file) are relative to the
-    fleet file's directory."""
+    """GeoJSON paths in the region section and the fence's (and the signing key's file) are
+    relative to the fleet file's directory."""
     signing = data.get("mavlink", {}).get("signing") if isinstance(data.get("mavlink"), dict) else None
     if isinstance(signing, dict) and isinstance(signing.get("key_file"), str):
         signing["key_file"] = str(base / Path(signing["key_file"]).expanduser())
+    safety = data.get("safety")
+    fence = safety.get("fence") if isinstance(safety, dict) else None
+    if isinstance(fence, dict) and isinstance(fence.get("geojson"), str):
+        fence["geojson"] = str(base / Path(fence["geojson"]).expanduser())
     region = data.get("region")
     if not isinstance(region, dict):
         return

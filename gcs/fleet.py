@@ -25,6 +25,8 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
+from gcs.fence import fence_walls, outside_band, outside_distance
+from gcs.regions import Fence
 from gcs.separation import closest_approach, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
 from gcs.vehicles.base import Backend, Flight
@@ -33,6 +35,9 @@ from gcs.vehicles.base import Backend, Flight
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
 FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
+# Stopping points are held this far inside the fence: what a tick misses of a drift that changes
+# within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
+FENCE_INSET_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ class TickRecord:
     started: float = 0.0  # when the tick began (time.perf_counter): successive ones give the period
     link_ok: NDArray[np.bool_] | None = None  # (n,) heard within the link timeout
     modes: tuple[str, ...] = ()  # (n,) the autopilots' flight modes (MAVLink; empty on the mock)
+    fence_out: NDArray[np.float64] | None = None  # (n,) m outside the fence's polygon (0: inside, or on the ground)
+    band_out: NDArray[np.float64] | None = None  # (n,) m outside its altitude band (0: within, or not held to it)
 
 
 class FleetManager:
@@ -89,10 +96,12 @@ class FleetManager:
         scheduler: Scheduler,
         region: RegionMotion,
         stopping: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+        fence: Fence | None = None,
     ) -> None:
         """``stopping``: each UAV's response tail (n, L - 1; ``VelocityResponse.tail``) and
         acceleration limit (n,; inf: none), for separation by buffered Voronoi cells
-        (gcs.separation); default: the ideal vehicle, which stops within its tick."""
+        (gcs.separation) and the fence; default: the ideal vehicle, which stops within its tick.
+        ``fence``: where every setpoint must keep its UAV (gcs.fence; None: nowhere)."""
         self.config = config
         self.backend = backend
         self.controller = controller
@@ -119,6 +128,9 @@ class FleetManager:
         self._sent = np.zeros((n, self.tail.shape[1], 2))  # the setpoints sent, newest first
         self.separation_limited = 0  # ticks x UAVs whose command the buffered cells changed
         self._breaching: set[tuple[int, int]] = set()  # pairs closer than the separation now
+        self.fence = fence
+        self._outside = np.zeros(n, dtype=bool)  # outside the fence's polygon now (said once)
+        self._out_of_band = np.zeros(n, dtype=bool)  # outside its altitude band now (said once)
 
     def _set_phase(self, row: int, phase: int, t: float) -> None:
         self.phase[row] = phase
@@ -147,6 +159,7 @@ class FleetManager:
         flying &= link_ok
 
         region, repaired = self.region.polygon_at(t)
+        fence_polygon = self.fence.polygon_at(region) if self.fence is not None else None
         if repaired != self._repaired:
             detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
             events.append(Event(t, "", "region_repaired" if repaired else "region_valid", detail))
@@ -248,7 +261,12 @@ class FleetManager:
                 climbing = (self.phase == LAUNCHING) & link_ok
                 ahead = climbing & (tel.altitude >= ALTITUDE_GAP_M + 1.0) & (self.altitude >= target + ALTITUDE_GAP_M)
                 others = (up | climbing) & (self.phase != COVERING) & ~ahead
-                if landing_now or not self._path_clear(row, 0.0, target, positions, tel.altitude, others):
+                # Off a moving deck it goes on with the boat's velocity until it has braked: that
+                # much further from where the check sees it (0 for a vehicle that stops at once).
+                boat_speed = float(np.hypot(*usv_state.velocity))
+                carried = boat_speed * boat_speed / (2.0 * self.accel[row]) if np.isfinite(self.accel[row]) else 0.0
+                clear = self._path_clear(row, 0.0, target, positions, tel.altitude, others, carried)
+                if landing_now or not clear:
                     break
             vehicles[uav].takeoff(float(self.altitude[row]))
             self._set_phase(row, LAUNCHING, t)
@@ -307,9 +325,19 @@ class FleetManager:
                 position=positions[controlled],
                 covering=covering[controlled],
             )
+            walls = None
+            if fence_polygon is not None:
+                walls = self._fence_walls(positions, controlled, fence_polygon, dt)
             if self.separation_radius > 0.0 and cover_rows.size:
                 up = (tel.flight != LANDED) & link_ok
-                self._keep_apart(command, positions, cover_rows, dt, up, tel.altitude, tel.velocity)
+                self._keep_apart(command, positions, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
+            if walls is not None:  # those in transit (not in the buffered cells): the fence alone
+                transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
+                self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
+                told = getattr(self.controller, "limited", None)
+                fenced = np.isin(controlled, walls[0])
+                if told is not None and fenced.any():  # FATII freezes its adaptation along the wall
+                    told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             for row, uav in zip(controlled, ids, strict=True):
                 vehicles[uav].send_velocity(command[row])
         for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
@@ -320,6 +348,9 @@ class FleetManager:
         airborne = (tel.flight != LANDED) & tel.link_ok  # a UAV not heard is not counted in the air
         if self.separation_radius > 0.0:
             self._breaches(t, positions, tel.altitude, airborne, events)
+        fence_out = band_out = None
+        if self.fence is not None and fence_polygon is not None:
+            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, fence_polygon, events)
         gap = positions - target
         return TickRecord(
             t=t,
@@ -347,6 +378,8 @@ class FleetManager:
             started=started,
             link_ok=tel.link_ok,
             modes=tel.modes,
+            fence_out=fence_out,
+            band_out=band_out,
         )
 
     def _predicted_velocity(self, rows: NDArray[np.intp]) -> NDArray[np.float64]:
@@ -366,11 +399,13 @@ class FleetManager:
         positions: NDArray[np.float64],
         altitude: NDArray[np.float64],
         candidates: NDArray[np.bool_],
+        extra_m: float = 0.0,
     ) -> bool:
-        """No other of ``candidates`` within the separation of ``row`` in the plane and within a
-        layer (ALTITUDE_GAP_M) of the altitudes from ``low`` to ``high`` it is about to fly through."""
+        """No other of ``candidates`` within the separation (and ``extra_m``) of ``row`` in the
+        plane and within a layer (ALTITUDE_GAP_M) of the altitudes from ``low`` to ``high`` it is
+        about to fly through."""
         gap = positions - positions[row]
-        within = np.hypot(gap[:, 0], gap[:, 1]) < 2.0 * self.keep_radius
+        within = np.hypot(gap[:, 0], gap[:, 1]) < 2.0 * self.keep_radius + extra_m
         level = (altitude > low - ALTITUDE_GAP_M) & (altitude < high + ALTITUDE_GAP_M)
         blocking = candidates & within & level
         blocking[row] = False
@@ -408,9 +443,11 @@ class FleetManager:
         airborne: NDArray[np.bool_],
         altitude: NDArray[np.float64],
         velocity: NDArray[np.float64],
+        walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> None:
         """Hold each covering UAV's command to its buffered Voronoi cell, built on the UAVs'
-        stopping points (gcs.separation). The controller is not told: fed back into FATII's
+        stopping points (gcs.separation), and inside the fence's ``walls`` (rows of the fleet).
+        The controller is not told of the cells (it is of the walls): fed back into FATII's
         adaptation (as its speed cap is) or into model_based's history, the held command made a
         fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
         rms against 13.6 m, model_based 43.9 m against 15.9 m; docs/safety.md)."""
@@ -437,12 +474,96 @@ class FleetManager:
             near=near,
             obstacle_velocity=velocity[others],
             drift=velocity[cover_rows] - self._predicted_velocity(cover_rows),
+            walls=self._walls_of(walls, cover_rows),
         )
         changed = np.any(np.abs(held - wanted) > 1e-12, axis=1)
         if not changed.any():
             return
         self.separation_limited += int(changed.sum())
         command[cover_rows] = held
+
+    def _fence_walls(
+        self, positions: NDArray[np.float64], rows: NDArray[np.intp], polygon: BaseGeometry, dt: float
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+        """The fence's walls (gcs.fence) at the stopping points of ``rows``, as rows of the fleet."""
+        stop_at = positions[rows] + pending(self.tail[rows], self._sent[rows], dt)
+        speed = self.max_speed[rows]
+        accel = self.accel[rows]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            braking = np.where(np.isfinite(accel), speed * speed / (2.0 * accel), 0.0)
+        reach = speed * dt + braking + 1.0  # a stop from full speed, and a metre for what a tick misses
+        at, normal, distance = fence_walls(stop_at, polygon, reach + FENCE_INSET_M)
+        return rows[at], normal, distance - FENCE_INSET_M
+
+    @staticmethod
+    def _walls_of(
+        walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None, rows: NDArray[np.intp]
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None:
+        """The walls of ``rows`` only, numbered by their place in ``rows``."""
+        if walls is None:
+            return None
+        mine = np.isin(walls[0], rows)
+        return np.searchsorted(rows, walls[0][mine]).astype(np.intp), walls[1][mine], walls[2][mine]
+
+    def _hold_to_fence(
+        self,
+        command: NDArray[np.float64],
+        positions: NDArray[np.float64],
+        rows: NDArray[np.intp],
+        dt: float,
+        velocity: NDArray[np.float64],
+        walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]],
+    ) -> None:
+        """Hold the commands of ``rows`` so that each stops inside the fence (no buffered cells)."""
+        own = self._walls_of(walls, rows)
+        if rows.size == 0 or own is None or own[0].size == 0:
+            return
+        command[rows] = limit_to_buffered_cells(
+            command[rows],
+            positions[rows],
+            0.0,
+            np.full(rows.size, dt),
+            self.accel[rows],
+            self.max_speed[rows],
+            drift=velocity[rows] - self._predicted_velocity(rows),
+            walls=own,
+        )
+
+    def _fence_breaches(
+        self,
+        t: float,
+        positions: NDArray[np.float64],
+        altitude: NDArray[np.float64],
+        airborne: NDArray[np.bool_],
+        polygon: BaseGeometry,
+        events: list[Event],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """How far each airborne UAV is outside the fence's polygon, and each UAV held to its
+        altitude (covering, or at or on its way to the boat) outside the band: an event when it
+        goes out and when it is back (``fence_breach``/``fence_return``, ``altitude_breach``/
+        ``altitude_return``)."""
+        assert self.fence is not None
+        n = positions.shape[0]
+        out = np.zeros(n)
+        up = np.flatnonzero(airborne)
+        out[up] = outside_distance(positions[up], polygon)
+        held = airborne & np.isin(self.phase, (COVERING, RETURNING, WAITING))
+        band = np.where(held, outside_band(altitude, self.fence.low, self.fence.high), 0.0)
+        for now, before, far, kind, what in (
+            (out > 0.0, self._outside, out, "fence", "outside the fence"),
+            (band > 0.0, self._out_of_band, band, "altitude", "outside the altitude band"),
+        ):
+            for row in np.flatnonzero(now != before):
+                phase = Phase(int(self.phase[row])).label
+                if now[row]:
+                    detail = f"{far[row]:.2f} m {what} ({phase}); brought back"
+                    if kind == "altitude":
+                        detail = f"at {altitude[row]:.1f} m, {far[row]:.2f} m {what} ({phase}); brought back"
+                    events.append(Event(t, self.ids[row], f"{kind}_breach", detail))
+                else:
+                    events.append(Event(t, self.ids[row], f"{kind}_return", f"back inside ({phase})"))
+            before[:] = now
+        return out, band
 
     def _centroid_motion(
         self, t: float, controlled: NDArray[np.intp], cover_rows: NDArray[np.intp], usv_velocity: NDArray[np.float64]

@@ -28,6 +28,8 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         soc=state["soc"].astype(float) if "soc" in state else np.full(state["x"].shape, np.nan),
         altitude=state["altitude"].astype(float) if "altitude" in state else None,
         phase=state["phase"].astype(np.int64) if "phase" in state else None,
+        fence_out=state["fence_out"].astype(float) if "fence_out" in state else None,
+        band_out=state["band_out"].astype(float) if "band_out" in state else None,
     )
     wall = float(run.end["wall_time_s"]) if "wall_time_s" in run.end else run.wall_span_s
     summary = summarize(
@@ -47,6 +49,7 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         late_ticks=run.end.get("late_ticks"),
         skipped_ticks=run.end.get("skipped_ticks"),
         battery_base=json.loads(info["battery_base"]) if info.get("battery_base") else None,
+        fence=json.loads(info["fence"]) if info.get("fence") else None,
     )
     if run.end.get("links"):  # over MAVLink: what the links dropped, as the run's summary said
         summary["links"] = json.loads(run.end["links"])

@@ -460,6 +460,9 @@ class Recorder:
             "soc": np.concatenate([r.soc for r in records]),
             "phase": np.concatenate([r.phase for r in records]).astype(np.int64),
         }
+        if records[0].fence_out is not None:  # a fence: how far outside it each UAV is
+            state["fence_out"] = np.concatenate([r.fence_out for r in records])
+            state["band_out"] = np.concatenate([r.band_out for r in records])
         # Arrow arrays go through AnyValues as they are (a numpy array would be split per value).
         state_columns = rr.AnyValues.columns(**{k: pa.array(v) for k, v in state.items()}).partition(per_row)
         rec.send_columns("fleet/state", indexes=times, columns=state_columns)

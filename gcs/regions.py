@@ -4,11 +4,15 @@ a GeoJSON outline, or timed GeoJSON outlines interpolated (the I/O lives here, t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from shapely.geometry.base import BaseGeometry
 
 from gcs.config import ConfigError, FleetConfig
 from gcs.coverage.geojson import FramedRegion, GeoJsonError, StaticRegion, load_geojson
 from gcs.coverage.region import MovingPolygon, RegionMotion
+from gcs.fence import fence_polygon
 from gcs.geodesy import LocalFrame
 
 
@@ -39,3 +43,40 @@ def build_region(config: FleetConfig, horizon_s: float, source: str = "fleet fil
         return FramedRegion([item.t for item in region.frames or []], outlines)
     except GeoJsonError as err:
         raise ConfigError(source, "region.frames", str(err)) from None
+
+
+class Fence:
+    """The fence at any time: the flood region grown by the margin (it moves with the flood),
+    or a fixed polygon; and the altitude band (gcs.fence)."""
+
+    def __init__(self, fixed: BaseGeometry | None, margin_m: float, low: float, high: float) -> None:
+        self.fixed = fixed
+        self.margin_m = margin_m
+        self.low, self.high = low, high
+
+    def polygon_at(self, region: BaseGeometry) -> BaseGeometry:
+        """The fence around this tick's flood polygon."""
+        return self.fixed if self.fixed is not None else fence_polygon(region, self.margin_m)
+
+    def describe(self) -> dict[str, object]:
+        """What the summary and the recording say of it."""
+        return {
+            "polygon": "geojson" if self.fixed is not None else f"region + {self.margin_m:g} m",
+            "altitude_m": [self.low, None if math.isinf(self.high) else self.high],
+        }
+
+
+def build_fence(config: FleetConfig, source: str = "fleet file") -> Fence | None:
+    """The fleet file's fence (None: off); a bad GeoJSON file is a ``ConfigError`` naming its key."""
+    fence = config.safety.fence
+    if not fence.enabled:
+        return None
+    fixed = None
+    if fence.geojson is not None:
+        frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
+        try:
+            fixed = load_geojson(fence.geojson, frame)
+        except GeoJsonError as err:
+            raise ConfigError(source, "safety.fence.geojson", f"{fence.geojson}: {err}") from None
+    high = fence.max_altitude_m if fence.max_altitude_m is not None else math.inf
+    return Fence(fixed, fence.margin_m, fence.min_altitude_m, high)

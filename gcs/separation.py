@@ -125,6 +125,7 @@ def limit_to_buffered_cells(
     near: NDArray[np.bool_] | None = None,
     obstacle_velocity: NDArray[np.float64] | None = None,
     drift: NDArray[np.float64] | None = None,
+    walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> NDArray[np.float64]:
     """Commands (m, 2) held so that each UAV stops inside its buffered Voronoi cell (module doc).
 
@@ -134,16 +135,18 @@ def limit_to_buffered_cells(
     limit taken relative to the obstacle's ``obstacle_velocity`` (k, 2): one riding the moving
     boat is followed at the boat's speed, not stopped for. ``drift`` (m, 2): what moves each UAV
     besides its setpoint (a wind its autopilot does not cancel: the velocity flown less the one
-    asked for), which the held command makes up for.
+    asked for), which the held command makes up for. ``walls``: more faces to stop at, as
+    (rows, unit normals, distances) (the fence's: gcs.fence.fence_walls), in the same programme.
     Returns a new array; rows whose faces are all beyond a stop from full speed are the command
     unchanged."""
     out = np.array(command, dtype=float, copy=True)
     m = positions.shape[0]
-    if radius <= 0.0 or (m < 2 and (obstacles is None or obstacles.shape[0] == 0)):
-        return out
-    i, _, normal, distance = buffered_cell_faces(positions, radius)
+    if radius > 0.0:
+        i, _, normal, distance = buffered_cell_faces(positions, radius)
+    else:
+        i, normal, distance = np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
     carried = np.zeros(i.size)  # the speed a face itself moves at along its normal
-    if obstacles is not None and obstacles.shape[0]:
+    if radius > 0.0 and obstacles is not None and obstacles.shape[0]:
         rows, cols = np.nonzero(near if near is not None else np.ones((m, obstacles.shape[0]), dtype=bool))
         gap = obstacles[cols] - positions[rows]
         length = np.maximum(np.hypot(gap[:, 0], gap[:, 1]), 1e-9)
@@ -157,6 +160,13 @@ def limit_to_buffered_cells(
             else np.einsum("pk,pk->p", obstacle_velocity[cols], towards)
         )
         carried = np.concatenate([carried, moving])
+    wall = np.zeros(i.size, dtype=bool)
+    if walls is not None and walls[0].size:
+        i = np.concatenate([i, walls[0]])
+        normal = np.concatenate([normal, walls[1]])
+        distance = np.concatenate([distance, walls[2]])
+        carried = np.concatenate([carried, np.zeros(walls[0].size)])
+        wall = np.concatenate([wall, np.ones(walls[0].size, dtype=bool)])
     if i.size == 0:
         return out
     limit = braking_speed(distance, reaction_s[i], accel[i]) + carried
@@ -165,10 +175,16 @@ def limit_to_buffered_cells(
     binding = limit < max_speed[i]  # a face that full speed can reach before stopping
     if not binding.any():
         return out
-    i, normal, limit = i[binding], normal[binding], limit[binding]
+    i, normal, limit, wall = i[binding], normal[binding], limit[binding], wall[binding]
     for row in np.unique(i):
         faces = i == row
         held = closest_feasible(out[row], normal[faces], limit[faces])
+        if wall[faces].any() and not wall[faces].all():
+            # Where the walls and the other UAVs cannot all be kept, the other UAVs are: a fence
+            # has its margin, a UAV none.
+            apart = faces & ~wall
+            if np.any(normal[apart] @ held > limit[apart] + FEASIBLE_TOL):
+                held = closest_feasible(out[row], normal[apart], limit[apart])
         speed = float(np.hypot(held[0], held[1]))
         # Never faster than the UAV may fly: where the limits cannot all be met, this is the best
         # it can do, in their direction.

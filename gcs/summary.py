@@ -51,6 +51,8 @@ class RunArrays:
     soc: NDArray[np.float64]  # state of charge, 0..1, NaN where unknown
     altitude: NDArray[np.float64] | None = None  # m, for the separation
     phase: NDArray[np.int_] | None = None  # Phase codes, for the separation
+    fence_out: NDArray[np.float64] | None = None  # m outside the fence's polygon, for the fence
+    band_out: NDArray[np.float64] | None = None  # m outside the altitude band
 
 
 ALTITUDE_GAP_M = 3.0  # two UAVs at least this far apart in altitude are apart, whatever the plane says
@@ -136,6 +138,10 @@ class RunMetrics:
     min_separation_m: float = 5.0  # safety.min_separation_m: closer (and within ALTITUDE_GAP_M) is a breach
     _pair_best: NDArray[np.float64] | None = None  # (pairs, phase pairs) closest approach in the plane
     _breach_ticks: int = 0
+    _fence_ticks: int = 0  # ticks with a UAV outside the fence's polygon, and the farthest out
+    _fence_max: float = 0.0
+    _band_ticks: int = 0  # the same for the altitude band
+    _band_max: float = 0.0
 
     def add(
         self,
@@ -150,7 +156,11 @@ class RunMetrics:
         soc: NDArray[np.float64],
         altitude: NDArray[np.float64] | None = None,
         phase: NDArray[np.int_] | None = None,
+        fence_out: NDArray[np.float64] | None = None,
+        band_out: NDArray[np.float64] | None = None,
     ) -> None:
+        """One tick's figures; ``fence_out``/``band_out`` (n,): m outside the fence's polygon and
+        altitude band (None: no fence)."""
         covering = np.asarray(covering, dtype=bool)
         n = covering.size
         if self.ticks == 0:
@@ -199,6 +209,14 @@ class RunMetrics:
         if np.size(command_speed):
             self._command_max = max(self._command_max, float(np.max(command_speed)))
         self._outside += int(np.any(covering & ~np.asarray(inside, dtype=bool)))
+        if fence_out is not None and np.size(fence_out):
+            far = float(np.max(fence_out))
+            self._fence_ticks += far > 0.0
+            self._fence_max = max(self._fence_max, far)
+        if band_out is not None and np.size(band_out):
+            far = float(np.max(band_out))
+            self._band_ticks += far > 0.0
+            self._band_max = max(self._band_max, far)
         up = np.asarray(soc, dtype=float)[np.asarray(airborne, dtype=bool)]
         up = up[np.isfinite(up)]
         if up.size:
@@ -251,6 +269,19 @@ class RunMetrics:
             out["pairs"].setdefault(key, {})[phases] = round(float(best[pair, combo]), 3)
         return out
 
+    def fence(self, described: dict[str, Any] | None) -> dict[str, Any] | None:
+        """The summary's ``fence``: what it was (None: off), and how long and how far any airborne
+        UAV was outside its polygon or its altitude band."""
+        if described is None:
+            return None
+        return {
+            **described,
+            "time_outside_s": round(self._fence_ticks * self.dt, 6),
+            "max_outside_m": round(self._fence_max, 3),
+            "time_outside_altitude_s": round(self._band_ticks * self.dt, 6),
+            "max_outside_altitude_m": round(self._band_max, 3),
+        }
+
     def summary(self, **meta: Any) -> dict[str, Any]:
         """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall
         time, and the loop's pacing (late_ticks, skipped_ticks)."""
@@ -295,6 +326,7 @@ class RunMetrics:
             },
             "min_separation_m": None if self._separation == math.inf else self._separation,
             "separation": self.separation(meta.get("ids")),
+            "fence": self.fence(meta.get("fence")),
             "max_command_speed_mps": self._command_max if self._command_max > -math.inf else None,
             "time_outside_region_s": round(self._outside * self.dt, 6),
             # The loop's pacing (over MAVLink; 0 on the mock): ticks that began more than half a period
@@ -331,5 +363,7 @@ def summarize(
             run.soc[k],
             None if run.altitude is None else run.altitude[k],
             None if run.phase is None else run.phase[k],
+            None if run.fence_out is None else run.fence_out[k],
+            None if run.band_out is None else run.band_out[k],
         )
     return metrics.summary(**meta)

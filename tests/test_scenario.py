@@ -95,6 +95,7 @@ def test_inspect_reproduces_the_summary_from_the_recording(paper_runs, kind):
     assert again["tracking_error_m"] == summary["tracking_error_m"]
     for key in (
         "events",
+        "fence",
         "airborne",
         "covering",
         "coverage_cost",

@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 from gcs.control.basis import FourierBasis
 from gcs.control.saturation import saturate
 
+SATURATION_TOL = 1e-9  # relative: a command cut by less than this is not saturated
+
 
 def fatii_gain(k: float, mass: NDArray[np.float64]) -> NDArray[np.float64]:
     """k_i = k + m_i / 4, the gain that makes V_dot negative semi-definite (Theorem 1)."""
@@ -46,6 +48,22 @@ def fatii_adaptation(
     return -e[:, None, :] * psi_dot[None, :, None] + (k_i[:, None] * e + c_dot)[:, None, :] * psi[None, :, None]
 
 
+def saturated_direction(u: NDArray[np.float64], u_sent: NDArray[np.float64]) -> NDArray[np.float64]:
+    """n = (u - u_sent) / |u - u_sent| per row (m, 2), zero where nothing was cut."""
+    excess = u - u_sent
+    size = np.hypot(excess[:, 0], excess[:, 1])
+    cut = size > SATURATION_TOL * np.maximum(1.0, np.hypot(u[:, 0], u[:, 1]))
+    return np.where(cut[:, None], excess / np.where(cut, size, 1.0)[:, None], 0.0)
+
+
+def frozen_along(step: NDArray[np.float64], n: NDArray[np.float64], psi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A step of d_hat (m, N, 2) without its component along each row's unit n (m, 2; 0: none),
+    where that component would push the command further along n (deeper into saturation)."""
+    along = np.einsum("mjk,mk->mj", step, n)
+    deeper = -(along @ psi) > 0.0  # u = -psi . d_hat - ...: the step's effect on u . n
+    return step - (deeper[:, None] * along)[:, :, None] * n[:, None, :]
+
+
 class FatiiController:
     """Eq. (11) per UAV, with d_hat kept by UAV id so that it survives reconfiguration.
 
@@ -57,10 +75,18 @@ class FatiiController:
     same tick, which keeps d_hat + beta, FATII's estimate of the disturbance, continuous: the
     property eq. (13) has in continuous time, where z's motion does not depend on c_dot at all.
 
-    Saturation (a speed cap, which the paper does not have): the excess u - sat(u) is fed back
-    into d_hat along psi. This is exactly the term that restores z' = -psi (psi . z), eq. (13),
-    when the plant receives sat(u) instead of u; it is zero whenever the cap is not reached, so
-    that unsaturated FATII is eq. (11) unchanged.
+    Saturation (the paper has none), two kinds, two rules:
+
+    - The speed cap: the excess u - sat(u) is fed back into d_hat along psi. This is exactly the
+      term that restores z' = -psi (psi . z), eq. (13), when the plant receives sat(u) instead of
+      u; it is zero whenever the cap is not reached. The UAV still moves along u at full speed.
+    - A wall (the fence, which the fleet manager applies afterwards and tells through
+      ``limited``): along it the UAV does not move at all, so the error there cannot close and
+      learning it would only wind d_hat up against the wall (and fling the UAV off once free).
+      The adaptation is frozen along the saturated direction n = (u_capped - u_sent) / |...|:
+      over the next step each d_hat_ij keeps its component along n wherever that component
+      would push the command further along n (``frozen_along``); across n, and in every step
+      with no wall, FATII is eq. (11) unchanged.
     """
 
     kind = "fatii"
@@ -75,6 +101,8 @@ class FatiiController:
         self._rate = np.zeros((0, basis.n, 2))  # the known part of d_hat' at the last tick
         self._t_last = np.zeros(0)
         self._open = np.zeros(0, dtype=bool)  # has an Euler step to finish
+        self._capped = np.zeros((0, 2))  # the command of the last tick, capped (before any wall)
+        self._frozen = np.zeros((0, 2))  # the saturated direction n of the last tick (0: none)
 
     @property
     def d_hat(self) -> dict[str, NDArray[np.float64]]:
@@ -91,6 +119,8 @@ class FatiiController:
             self._rate = np.concatenate([self._rate, np.zeros((grow, self.basis.n, 2))])
             self._t_last = np.concatenate([self._t_last, np.zeros(grow)])
             self._open = np.concatenate([self._open, np.zeros(grow, dtype=bool)])
+            self._capped = np.concatenate([self._capped, np.zeros((grow, 2))])
+            self._frozen = np.concatenate([self._frozen, np.zeros((grow, 2))])
         return np.array([self._slot[uav] for uav in ids], dtype=np.intp)
 
     def step(
@@ -122,9 +152,10 @@ class FatiiController:
         k_i = fatii_gain(self.k, mass) if self.mass_gain else np.full(len(ids), self.k)
         # Finish last tick's Euler step: its e-terms, over the time that has passed since.
         elapsed = np.where(self._open[slots], t - self._t_last[slots], 0.0)
-        d_hat = self._d_hat[slots] + elapsed[:, None, None] * self._rate[slots]
-        # The c_dot term over the interval that just ended (eq. 11, second line).
-        d_hat += dt * c_dot[:, None, :] * psi[None, :, None]
+        # ... and the c_dot term over the interval that just ended (eq. 11, second line); both
+        # frozen along the direction the last command was saturated in.
+        step = elapsed[:, None, None] * self._rate[slots] + dt * c_dot[:, None, :] * psi[None, :, None]
+        d_hat = self._d_hat[slots] + frozen_along(step, self._frozen[slots], psi)
 
         u = fatii_command(e, d_hat, psi, k_i)
         if feedforward is not None:
@@ -132,11 +163,19 @@ class FatiiController:
         u_sent = saturate(u, max_speed)
         rate = fatii_adaptation(e, np.zeros_like(c_dot), psi, psi_dot, k_i)
         rate += (u - u_sent)[:, None, :] * psi[None, :, None]
+        self._capped[slots] = u_sent
+        self._frozen[slots] = 0.0  # until a wall says otherwise (``limited``)
         self._d_hat[slots] = d_hat
         self._rate[slots] = rate
         self._t_last[slots] = t
         self._open[slots] = True
         return u_sent
+
+    def limited(self, ids: Sequence[str], sent: NDArray[np.float64]) -> None:
+        """The commands (m, 2) actually sent to ``ids`` this tick, after a limit of the fleet
+        manager's (the fence): the adaptation freezes along the direction they were cut in."""
+        slots = np.array([self._slot[uav] for uav in ids], dtype=np.intp)
+        self._frozen[slots] = saturated_direction(self._capped[slots], np.asarray(sent, dtype=float))
 
     def release(self, uav: str) -> None:
         """The UAV stops being controlled (it lands): its d_hat is kept, nothing more is integrated."""

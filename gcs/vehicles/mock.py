@@ -23,6 +23,11 @@ HANDOVER_ALT_M = 1.5  # as MavlinkTimings.final_descent_m
 assert (LANDED, TAKING_OFF, FLYING, LANDING) == (Flight.LANDED, Flight.TAKING_OFF, Flight.FLYING, Flight.LANDING)
 
 
+ALTITUDE_GAIN = 1.0  # 1/s: the altitude hold's climb per metre off the UAV's altitude
+MAX_HOLD_CLIMB = 2.0  # m/s, as the MAVLink adapter's hold
+ALTITUDE_DEADBAND_M = 1e-6  # closer than this is at its altitude (a climb ends within 1e-9)
+
+
 class MockVehicle(Vehicle):
     def __init__(self, fleet: KinematicFleet, index: int, uav_id: str) -> None:
         self._fleet, self._i, self.id = fleet, index, uav_id
@@ -39,7 +44,12 @@ class MockVehicle(Vehicle):
         )
 
     def send_velocity(self, velocity: NDArray[np.float64]) -> None:
-        self._fleet.send(self._i, velocity)
+        f, i = self._fleet, self._i
+        gap = float(f.plant.target_altitude[i] - f.altitude[i])
+        if abs(gap) > ALTITUDE_DEADBAND_M:  # back to its altitude, as GUIDED and OFFBOARD hold it
+            climb = min(MAX_HOLD_CLIMB, max(-MAX_HOLD_CLIMB, ALTITUDE_GAIN * gap))
+            velocity = np.array([velocity[0], velocity[1], climb])
+        f.send(i, velocity)
 
     def land(self) -> None:
         self._fleet.land(self._i)

@@ -3,11 +3,13 @@ copters share a home, and climbing together they flew 0.0 m apart."""
 
 from __future__ import annotations
 
+import json
+
 from gcs.config import load_fleet
 from gcs.vehicles.mavlink.backend import MavlinkBackend
 from gcs.vehicles.mavlink.vehicle import Stage
 
-from .env import fleet_file, free_port
+from .env import finish, fleet_file, free_port, gcs, mock_vehicles
 
 
 def test_vehicles_on_one_spot_climb_highest_first_each_a_layer_after_the_last(tmp_path):
@@ -50,3 +52,23 @@ def test_with_no_separation_asked_all_climb_at_once(tmp_path):
         assert all(backend._clear_to_climb(uav, set(), {"uav1": 10.0, "uav2": 13.0}) for uav in backend.vehicles)
     finally:
         backend.close()
+
+
+def test_vehicles_on_one_spot_bound_to_one_layer_make_room_for_each_other(tmp_path):
+    """Four vehicles on one home, all bound to 4 m: each moves off the spot once up, along a
+    direction of its own, before the next climbs into its layer; the mission starts with them
+    apart and keeps them apart (over UDP, gcs in its own process)."""
+    port = free_port()
+    uavs = [
+        {"id": f"uav{k}", "start": [60.0, 60.0], "endpoint": f"udpin:127.0.0.1:{port}", "sysid": k}
+        for k in (1, 2, 3, 4)
+    ]
+    path = fleet_file(tmp_path, uavs, run={"duration": 8.0})
+    summary = tmp_path / "summary.json"
+    with mock_vehicles(path):
+        proc = gcs("run", "--fleet", str(path), "--summary", str(summary), "--rrd", str(tmp_path / "run.rrd"))
+        status, _, err = finish(proc)
+    assert status == 0, err[-2000:]
+    separation = json.loads(summary.read_text())["separation"]
+    assert separation["breach_ticks"] == 0
+    assert separation["closest_m"] >= 5.0

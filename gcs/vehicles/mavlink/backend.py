@@ -29,6 +29,9 @@ from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTeleme
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
 
+MOVE_OUT_SPEED = 2.0  # m/s: a vehicle sharing its spot and layer moves off it this fast, before the mission
+MOVE_OUT_MARGIN_M = 1.0  # and this much further than the separation
+
 
 class MavlinkBackend(Backend):
     mode = "mavlink"
@@ -289,6 +292,8 @@ class MavlinkBackend(Backend):
         """
         start = self.clock()
         told: set[str] = set()
+        moving_out: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}  # uav -> (spot, way, how far)
+        self._spot_groups: list[list[str]] = []
         shown: dict[str, str] = {}
         said: dict[tuple[str, str, str], int] = {}
         first_said: dict[tuple[str, str, str], float] = {}
@@ -299,8 +304,21 @@ class MavlinkBackend(Backend):
                     if vehicle.stage is Stage.GROUND and uav not in told and self._clear_to_climb(uav, told, altitudes):
                         vehicle.takeoff(altitudes[uav])
                         told.add(uav)
+                        way = self._way_out(uav, altitudes)
+                        if way is not None:
+                            moving_out[uav] = way
                     elif vehicle.stage is Stage.FLYING:
-                        vehicle.send_velocity(np.zeros(2))  # hold where it is until the mission starts
+                        # Hold where it is until the mission starts; one that shares its spot and its
+                        # layer with others first makes room for the next (docs/safety.md).
+                        velocity = np.zeros(2)
+                        if uav in moving_out:
+                            spot, way, far = moving_out[uav]
+                            here = self.telemetry().position[list(self.vehicles).index(uav)]
+                            if float(np.hypot(*(here - spot))) < far:
+                                velocity = MOVE_OUT_SPEED * way
+                            else:
+                                del moving_out[uav]
+                        vehicle.send_velocity(velocity)
                     waiting = vehicle.waiting_for(now, said=False)  # what it says is reported below
                     line = f"{vehicle.stage.value}" + (f", waiting for {waiting}" if waiting else "")
                     if shown.get(uav) != line:
@@ -332,10 +350,47 @@ class MavlinkBackend(Backend):
                 for key, n in said.items()
             ]
 
+    def _layer_mates(self, uav: str, altitudes: dict[str, float]) -> list[str]:
+        """The vehicles (``uav`` among them) on its spot, within the separation, bound to its
+        layer (less than ALTITUDE_GAP_M from its altitude), in their take-off order."""
+        ids = list(self.vehicles)
+        position = self.telemetry().position
+        here = position[ids.index(uav)]
+        mates = [
+            other
+            for other, vehicle in self.vehicles.items()
+            if vehicle.position_seen
+            and float(np.hypot(*(position[ids.index(other)] - here))) < self.config.safety.min_separation_m
+            and abs(altitudes[other] - altitudes[uav]) < ALTITUDE_GAP_M
+        ]
+        return sorted(mates, key=lambda other: (altitudes[other], other), reverse=True)
+
+    def _way_out(self, uav: str, altitudes: dict[str, float]) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Where a vehicle that shares its spot and layer with others goes once up: from the
+        spot, along a direction of its own (m mates: 2 pi j / m), as far as keeps every two of
+        them the separation apart (2 R sin(pi / m)) and the spot clear for the next."""
+        separation = self.config.safety.min_separation_m
+        me = self.vehicles[uav]
+        if separation <= 0.0 or not me.position_seen:
+            return None
+        # The group as it was when its first took off (those gone since are still in it).
+        mates = next((group for group in self._spot_groups if uav in group), None)
+        if mates is None:
+            mates = self._layer_mates(uav, altitudes)
+            self._spot_groups.append(mates)
+        if len(mates) < 2 or mates[-1] == uav:  # alone in its layer, or the last: nobody needs its room
+            return None
+        keep = separation + MOVE_OUT_MARGIN_M
+        far = max(keep, 0.5 * keep / math.sin(math.pi / len(mates)))
+        angle = 2.0 * math.pi * mates.index(uav) / len(mates)
+        spot = self.telemetry().position[list(self.vehicles).index(uav)].copy()
+        return spot, np.array([math.cos(angle), math.sin(angle)]), far
+
     def _clear_to_climb(self, uav: str, told: set[str], altitudes: dict[str, float]) -> bool:
         """Vehicles on one spot (SITL's copters share a home) take off one after the other
         (docs/safety.md): the one bound highest first, each once the last is a layer up, so that
-        none climbs through another."""
+        none climbs through another; and one bound to the layer of one already up, once that
+        one has moved off the spot."""
         separation = self.config.safety.min_separation_m
         me = self.vehicles[uav]
         if separation <= 0.0 or not me.position_seen:
@@ -350,6 +405,8 @@ class MavlinkBackend(Backend):
                 continue
             if other in told and vehicle.stage is not Stage.FLYING and vehicle.rel_alt < ALTITUDE_GAP_M + 1.0:
                 return False  # still low on the way up: the next waits for a layer between them
+            if other in told and abs(altitudes[other] - altitudes[uav]) < ALTITUDE_GAP_M:
+                return False  # in the layer this one climbs to, still over the spot: it moves off first
             if (
                 other not in told
                 and vehicle.stage is Stage.GROUND
