@@ -17,13 +17,15 @@ with the buffered cells' faces in one quadratic programme (gcs.separation).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
-from shapely.geometry.polygon import orient
 
 ON_BOUNDARY_M = 1e-6  # a stopping point this close to an edge is on it
+DENSE_SEGMENTS = 2_000  # up to this many boundary segments every UAV looks at all; beyond, a tree
 BUFFER_QUAD_SEGS = 4  # a margin's rounded corners in 4 segments a quarter: walls enough, few of them
 
 
@@ -37,59 +39,82 @@ def fence_polygon(region: BaseGeometry, margin_m: float) -> BaseGeometry:
 def boundary_segments(polygon: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Every edge of the polygon's rings (exteriors and holes, of every part) as a -> b, (S, 2)
     each, oriented with the inside on the left (exteriors anticlockwise, holes clockwise)."""
-    parts = [orient(part, sign=1.0) for part in shapely.get_parts(polygon) if isinstance(part, shapely.Polygon)]
-    rings = shapely.get_rings(parts) if parts else []
-    starts, ends = [], []
-    for ring in rings:
-        xy = shapely.get_coordinates(ring)
-        starts.append(xy[:-1])
-        ends.append(xy[1:])
-    if not starts:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    return np.concatenate(starts), np.concatenate(ends)
+    rings = shapely.get_rings(shapely.orient_polygons(polygon))
+    xy, ring = shapely.get_coordinates(rings, return_index=True)
+    same = ring[1:] == ring[:-1]  # consecutive vertices of one ring: an edge
+    return xy[:-1][same], xy[1:][same]
 
 
-def nearest_on_segments(
-    points: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """For every point (m, 2) and segment (S, 2): the nearest point of the segment (m, S, 2)
-    and its distance (m, S)."""
-    edge = b - a
-    length2 = np.maximum(np.einsum("sk,sk->s", edge, edge), 1e-18)
-    along = np.einsum("msk,sk->ms", points[:, None, :] - a[None, :, :], edge) / length2
-    q = a[None, :, :] + np.clip(along, 0.0, 1.0)[:, :, None] * edge[None, :, :]
-    gap = q - points[:, None, :]
-    return q, np.hypot(gap[..., 0], gap[..., 1])
+@dataclass(frozen=True)
+class FenceShape:
+    """A fence polygon with its boundary as segments (inside on the left), and for a large one a
+    tree of them, so that each tick looks only at the segments near each UAV."""
+
+    polygon: BaseGeometry
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    tree: shapely.STRtree | None
+    boundary: BaseGeometry
+
+    @classmethod
+    def of(cls, polygon: BaseGeometry) -> FenceShape:
+        a, b = boundary_segments(polygon)
+        tree = None
+        if a.shape[0] > DENSE_SEGMENTS:
+            tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))
+        return cls(polygon, a, b, tree, shapely.boundary(polygon))
+
+    def candidates(
+        self, points: NDArray[np.float64], reach: NDArray[np.float64]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Pairs (point, segment) that may hold a wall: every segment within ``reach`` of its
+        point, and each point's nearest (all of them, for a small fence)."""
+        m, count = points.shape[0], self.a.shape[0]
+        if self.tree is None:
+            rows, segs = np.divmod(np.arange(m * count), count)
+            return rows.astype(np.intp), segs.astype(np.intp)
+        xy = shapely.points(points)
+        near = self.tree.query(xy, predicate="dwithin", distance=reach)
+        nearest = self.tree.query_nearest(xy, all_matches=True)
+        pairs = np.unique(np.concatenate([near, nearest], axis=1), axis=1)
+        return pairs[0].astype(np.intp), pairs[1].astype(np.intp)
 
 
 def fence_walls(
-    stop_points: NDArray[np.float64], polygon: BaseGeometry, reach: NDArray[np.float64]
+    stop_points: NDArray[np.float64], fence: FenceShape | BaseGeometry, reach: NDArray[np.float64]
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
     """The walls each stopping point (m, 2) must stop at (module doc): their rows, outward unit
     normals (k, 2) and distances (k,), negative for a point outside. Walls further than
     ``reach`` (m,; a stop from full speed) cannot bind and are left out."""
-    a, b = boundary_segments(polygon)
-    m = stop_points.shape[0]
-    if m == 0 or a.shape[0] == 0:
-        return np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
-    q, distance = nearest_on_segments(stop_points, a, b)
-    nearest = distance.min(axis=1)
+    shape = fence if isinstance(fence, FenceShape) else FenceShape.of(fence)
+    none = np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
+    if stop_points.shape[0] == 0 or shape.a.shape[0] == 0:
+        return none
+    # Most ticks nobody is near the fence: two vectorised calls say so.
+    nearest = shapely.distance(shape.boundary, shapely.points(stop_points))
     # On the boundary counts as inside: held by every edge within reach, those it is on included.
-    inside = shapely.contains_xy(polygon, stop_points[:, 0], stop_points[:, 1]) | (nearest < ON_BOUNDARY_M)
-    rows_in, segs_in = np.nonzero(inside[:, None] & (distance <= reach[:, None]))
+    inside = shapely.contains_xy(shape.polygon, stop_points[:, 0], stop_points[:, 1]) | (nearest < ON_BOUNDARY_M)
+    active = np.flatnonzero(~inside | (nearest <= reach))
+    if active.size == 0:
+        return none
+    rows, segs = shape.candidates(stop_points[active], reach[active])
+    rows = active[rows]
+    a, b = shape.a[segs], shape.b[segs]
+    edge = b - a
+    length2 = np.maximum(np.einsum("pk,pk->p", edge, edge), 1e-18)
+    along = np.clip(np.einsum("pk,pk->p", stop_points[rows] - a, edge) / length2, 0.0, 1.0)
+    gap = a + along[:, None] * edge - stop_points[rows]  # to the nearest point q of the segment
+    distance = np.hypot(gap[:, 0], gap[:, 1])
     # Outside: the nearest point only (every edge's that is as near: beyond a corner, both edges').
-    out_rows, out_segs = np.nonzero(~inside[:, None] & (distance <= nearest[:, None] + ON_BOUNDARY_M))
-    rows = np.concatenate([rows_in, out_rows]).astype(np.intp)
-    segs = np.concatenate([segs_in, out_segs]).astype(np.intp)
-    gap = q[rows, segs] - stop_points[rows]
-    length = distance[rows, segs]
+    keep = np.where(inside[rows], distance <= reach[rows], distance <= nearest[rows] + ON_BOUNDARY_M)
+    rows, segs, gap, distance, edge = rows[keep], segs[keep], gap[keep], distance[keep], edge[keep]
     sign = np.where(inside[rows], 1.0, -1.0)  # outside: the way out is from q to the point
-    on_it = length < ON_BOUNDARY_M  # on the boundary: the direction to q means nothing, the edge's does
-    normal = sign[:, None] * gap / np.where(on_it, 1.0, length)[:, None]
+    on_it = distance < ON_BOUNDARY_M  # on the boundary: the direction to q means nothing, the edge's does
+    normal = sign[:, None] * gap / np.where(on_it, 1.0, distance)[:, None]
     if on_it.any():
-        edge = b[segs[on_it]] - a[segs[on_it]]
-        normal[on_it] = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.hypot(edge[:, 0], edge[:, 1])[:, None]
-    return rows, normal, np.where(on_it, 0.0, sign * length)
+        e = edge[on_it]
+        normal[on_it] = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
+    return rows, normal, np.where(on_it, 0.0, sign * distance)
 
 
 def outside_distance(points: NDArray[np.float64], polygon: BaseGeometry) -> NDArray[np.float64]:

@@ -25,7 +25,7 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
-from gcs.fence import fence_walls, outside_band, outside_distance
+from gcs.fence import FenceShape, fence_walls, outside_band, outside_distance
 from gcs.regions import Fence
 from gcs.separation import closest_approach, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
@@ -159,7 +159,7 @@ class FleetManager:
         flying &= link_ok
 
         region, repaired = self.region.polygon_at(t)
-        fence_polygon = self.fence.polygon_at(region) if self.fence is not None else None
+        fence_shape = self.fence.shape_at(region, t) if self.fence is not None else None
         if repaired != self._repaired:
             detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
             events.append(Event(t, "", "region_repaired" if repaired else "region_valid", detail))
@@ -326,8 +326,8 @@ class FleetManager:
                 covering=covering[controlled],
             )
             walls = None
-            if fence_polygon is not None:
-                walls = self._fence_walls(positions, controlled, fence_polygon, dt)
+            if fence_shape is not None:
+                walls = self._fence_walls(positions, controlled, fence_shape, dt)
             if self.separation_radius > 0.0 and cover_rows.size:
                 up = (tel.flight != LANDED) & link_ok
                 self._keep_apart(command, positions, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
@@ -335,7 +335,7 @@ class FleetManager:
                 transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
                 self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
                 told = getattr(self.controller, "limited", None)
-                fenced = np.isin(controlled, walls[0])
+                fenced = np.isin(controlled, walls[0]) if walls[0].size else np.zeros(controlled.size, dtype=bool)
                 if told is not None and fenced.any():  # FATII freezes its adaptation along the wall
                     told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             for row, uav in zip(controlled, ids, strict=True):
@@ -349,8 +349,9 @@ class FleetManager:
         if self.separation_radius > 0.0:
             self._breaches(t, positions, tel.altitude, airborne, events)
         fence_out = band_out = None
-        if self.fence is not None and fence_polygon is not None:
-            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, fence_polygon, events)
+        if self.fence is not None and fence_shape is not None:
+            polygon = fence_shape.polygon
+            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, polygon, events)
         gap = positions - target
         return TickRecord(
             t=t,
@@ -483,7 +484,7 @@ class FleetManager:
         command[cover_rows] = held
 
     def _fence_walls(
-        self, positions: NDArray[np.float64], rows: NDArray[np.intp], polygon: BaseGeometry, dt: float
+        self, positions: NDArray[np.float64], rows: NDArray[np.intp], fence: FenceShape, dt: float
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
         """The fence's walls (gcs.fence) at the stopping points of ``rows``, as rows of the fleet."""
         stop_at = positions[rows] + pending(self.tail[rows], self._sent[rows], dt)
@@ -492,7 +493,7 @@ class FleetManager:
         with np.errstate(divide="ignore", invalid="ignore"):
             braking = np.where(np.isfinite(accel), speed * speed / (2.0 * accel), 0.0)
         reach = speed * dt + braking + 1.0  # a stop from full speed, and a metre for what a tick misses
-        at, normal, distance = fence_walls(stop_at, polygon, reach + FENCE_INSET_M)
+        at, normal, distance = fence_walls(stop_at, fence, reach + FENCE_INSET_M)
         return rows[at], normal, distance - FENCE_INSET_M
 
     @staticmethod
@@ -500,7 +501,7 @@ class FleetManager:
         walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None, rows: NDArray[np.intp]
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None:
         """The walls of ``rows`` only, numbered by their place in ``rows``."""
-        if walls is None:
+        if walls is None or walls[0].size == 0:
             return None
         mine = np.isin(walls[0], rows)
         return np.searchsorted(rows, walls[0][mine]).astype(np.intp), walls[1][mine], walls[2][mine]

@@ -17,6 +17,7 @@ from types import FrameType
 from typing import Any, TextIO
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from gcs import __version__
@@ -235,6 +236,14 @@ def run_fleet(
         if crowded is not None:
             print(f"gcs: warning: {crowded}", file=sys.stderr)
     fence = build_fence(config)
+    if fence is not None and fence.fixed is not None:
+        boat = config.usv.start
+        if not shapely.contains_xy(fence.fixed, boat[0], boat[1]):
+            print(
+                f"gcs: warning: the boat starts outside the fence (safety.fence.geojson) at {boat}: UAVs sent"
+                " to it hold at the fence",
+                file=sys.stderr,
+            )
     fleet = FleetManager(
         config, backend, controller, scheduler, region, stopping_of(config, dt, not options.mock), fence=fence
     )

@@ -18,7 +18,7 @@ from gcs.control.basis import FourierBasis
 from gcs.control.fatii import FatiiController
 from gcs.control.saturation import saturate
 from gcs.coverage.geojson import enu_to_geojson
-from gcs.fence import fence_polygon, fence_walls, outside_band, outside_distance
+from gcs.fence import FenceShape, fence_polygon, fence_walls, outside_band, outside_distance
 from gcs.geodesy import LocalFrame
 from gcs.inspection import inspect_recording
 from gcs.runner import RunOptions, run_fleet
@@ -41,6 +41,16 @@ def test_a_wall_is_the_nearest_point_of_the_boundary():
     assert sorted(distance.tolist()) == pytest.approx([3.0, 4.0])
     # Far from every edge: none.
     assert fence_walls(np.array([[50.0, 50.0]]), SQUARE, reach=np.array([10.0]))[0].size == 0
+
+
+def test_on_the_boundary_the_edge_says_which_way_is_out():
+    # A point on an edge (the direction to its nearest point means nothing): the edge's outward
+    # normal, for an exterior and for a hole's edge (out of the fence is into the hole).
+    holed = shapely.Polygon(SQUARE.exterior.coords, holes=[[(40, 40), (60, 40), (60, 60), (40, 60)]])
+    rows, normal, distance = fence_walls(np.array([[100.0, 20.0], [40.0, 50.0]]), holed, reach=np.array([1.0, 1.0]))
+    assert rows.tolist() == [0, 1]
+    np.testing.assert_allclose(normal, [[1.0, 0.0], [1.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(distance, [0.0, 0.0])
 
 
 def test_a_reflex_corner_holds_only_the_way_towards_it():
@@ -80,6 +90,26 @@ def test_a_point_outside_has_one_wall_that_takes_it_back():
         walls=(rows, normal, distance),
     )
     assert held[0, 0] < 0.0 and np.hypot(*held[0]) <= 15.0 + 1e-9  # back in, at no more than full speed
+
+
+def test_a_large_fence_finds_the_same_walls_through_its_tree():
+    # A star of 3000 edges (non-convex): the walls near each point, looked up in the tree, are
+    # those of looking at every edge.
+    angle = np.linspace(0.0, 2.0 * math.pi, 3000, endpoint=False)
+    radius = 100.0 + 8.0 * np.sin(25.0 * angle)
+    star = shapely.Polygon(np.c_[radius * np.cos(angle), radius * np.sin(angle)])
+    shape = FenceShape.of(star)
+    assert shape.tree is not None
+    dense = FenceShape(shape.polygon, shape.a, shape.b, None, shape.boundary)
+    points = np.random.default_rng(5).uniform(-115.0, 115.0, size=(40, 2))
+    reach = np.full(40, 6.0)
+
+    def walls(fence: FenceShape) -> list[tuple[int, float, float, float]]:
+        rows, normal, distance = fence_walls(points, fence, reach)
+        return sorted(zip(rows.tolist(), *np.round(normal, 9).T.tolist(), np.round(distance, 9).tolist(), strict=True))
+
+    found = walls(shape)
+    assert len(found) > 40 and found == walls(dense)
 
 
 def test_outside_distances_and_the_band():
