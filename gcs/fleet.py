@@ -34,6 +34,20 @@ from gcs.vehicles.base import Backend, Flight
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
 FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
+_PHASE_TABLES: dict[tuple[int, ...], NDArray[np.bool_]] = {}
+
+
+def in_phases(phase: NDArray[np.int_], *codes: int) -> NDArray[np.bool_]:
+    """phase in codes, elementwise (np.isin costs tens of microseconds; a table lookup one). A
+    phase of -1 (not seen yet) is in none."""
+    table = _PHASE_TABLES.get(codes)
+    if table is None:
+        table = np.zeros(len(Phase) + 1, dtype=bool)
+        table[list(codes)] = True
+        _PHASE_TABLES[codes] = table
+    return table[phase]
+
+
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
 # Stopping points are held this far inside the fence: what a tick misses of a drift that changes
 # within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
@@ -185,7 +199,7 @@ class FleetManager:
         # On the ground while the mission had it in the air (restarted, disarmed): it flies no
         # more, whatever it was doing. One that was covering is ready to be launched again;
         # one that was on its way home waits where it is, as if charging, for the schedule.
-        grounded = link_ok & (tel.flight == LANDED) & np.isin(self.phase, (COVERING, RETURNING, WAITING))
+        grounded = link_ok & (tel.flight == LANDED) & in_phases(self.phase, COVERING, RETURNING, WAITING)
         for row in np.flatnonzero(grounded):
             uav = self.ids[row]
             was = Phase(int(self.phase[row])).label
@@ -227,7 +241,7 @@ class FleetManager:
         cleared = decisions.land
         if cleared and keep:
             # The lowest of those holding or on their way goes first: none descends through another.
-            homing = np.flatnonzero(np.isin(self.phase, (WAITING, RETURNING)) & flying)
+            homing = np.flatnonzero(in_phases(self.phase, WAITING, RETURNING) & flying)
             lowest = int(homing[np.argmin(tel.altitude[homing])]) if homing.size else -1
             clear = (
                 lowest >= 0
@@ -326,16 +340,21 @@ class FleetManager:
                 covering=covering[controlled],
             )
             walls = None
+            sep = self.separation_radius > 0.0 and cover_rows.size > 0
+            # Where each would stop if told to now: the separation's and the fence's reference.
+            stop_at = positions + pending(self.tail, self._sent, dt) if sep or fence_shape is not None else positions
             if fence_shape is not None:
-                walls = self._fence_walls(positions, controlled, fence_shape, dt)
-            if self.separation_radius > 0.0 and cover_rows.size:
+                walls = self._fence_walls(stop_at, controlled, fence_shape, dt)
+            if sep:
                 up = (tel.flight != LANDED) & link_ok
-                self._keep_apart(command, positions, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
+                self._keep_apart(command, stop_at, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
             if walls is not None:  # those in transit (not in the buffered cells): the fence alone
                 transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
                 self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
                 told = getattr(self.controller, "limited", None)
-                fenced = np.isin(controlled, walls[0]) if walls[0].size else np.zeros(controlled.size, dtype=bool)
+                walled = np.zeros(n, dtype=bool)
+                walled[walls[0]] = True
+                fenced = walled[controlled]
                 if told is not None and fenced.any():  # FATII freezes its adaptation along the wall
                     told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             for row, uav in zip(controlled, ids, strict=True):
@@ -438,7 +457,7 @@ class FleetManager:
     def _keep_apart(
         self,
         command: NDArray[np.float64],
-        positions: NDArray[np.float64],
+        stop_at: NDArray[np.float64],
         cover_rows: NDArray[np.intp],
         dt: float,
         airborne: NDArray[np.bool_],
@@ -453,16 +472,15 @@ class FleetManager:
         fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
         rms against 13.6 m, model_based 43.9 m against 15.9 m; docs/safety.md)."""
         wanted = command[cover_rows]
-        stop_at = positions + pending(self.tail, self._sent, dt)
         # Who does not yield: UAVs landing, taking off or holding at the boat, in the air. A covering
         # UAV keeps clear of the column each will fly through: below one landing or holding at the
         # boat to land, above one taking off (up to its altitude), level with one on its way home.
-        others = np.flatnonzero(airborne & np.isin(self.phase, (LANDING, LAUNCHING, WAITING, RETURNING)))
+        others = np.flatnonzero(airborne & in_phases(self.phase, LANDING, LAUNCHING, WAITING, RETURNING))
         mine, theirs = altitude[cover_rows][:, None], altitude[others][None, :]
         band = ALTITUDE_GAP_M + 1.0
         phase = self.phase[others][None, :]
         top = np.where(phase == LAUNCHING, self.altitude[others][None, :], theirs)
-        down = np.isin(phase, (LANDING, WAITING)) | ((phase == RETURNING) & self.caught_up[others][None, :])
+        down = in_phases(phase, LANDING, WAITING) | ((phase == RETURNING) & self.caught_up[others][None, :])
         near = np.where(down, mine < theirs + band, (mine > theirs - band) & (mine < top + band))
         held = limit_to_buffered_cells(
             wanted,
@@ -484,16 +502,15 @@ class FleetManager:
         command[cover_rows] = held
 
     def _fence_walls(
-        self, positions: NDArray[np.float64], rows: NDArray[np.intp], fence: FenceShape, dt: float
+        self, stop_at: NDArray[np.float64], rows: NDArray[np.intp], fence: FenceShape, dt: float
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
-        """The fence's walls (gcs.fence) at the stopping points of ``rows``, as rows of the fleet."""
-        stop_at = positions[rows] + pending(self.tail[rows], self._sent[rows], dt)
+        """The fence's walls (gcs.fence) at the stopping points (n, 2) of ``rows``, as rows of the fleet."""
         speed = self.max_speed[rows]
         accel = self.accel[rows]
         with np.errstate(divide="ignore", invalid="ignore"):
             braking = np.where(np.isfinite(accel), speed * speed / (2.0 * accel), 0.0)
         reach = speed * dt + braking + 1.0  # a stop from full speed, and a metre for what a tick misses
-        at, normal, distance = fence_walls(stop_at, fence, reach + FENCE_INSET_M)
+        at, normal, distance = fence_walls(stop_at[rows], fence, reach + FENCE_INSET_M)
         return rows[at], normal, distance - FENCE_INSET_M
 
     @staticmethod
@@ -503,7 +520,9 @@ class FleetManager:
         """The walls of ``rows`` only, numbered by their place in ``rows``."""
         if walls is None or walls[0].size == 0:
             return None
-        mine = np.isin(walls[0], rows)
+        of_rows = np.zeros(int(max(walls[0].max(), rows.max(initial=0))) + 1, dtype=bool)
+        of_rows[rows] = True
+        mine = of_rows[walls[0]]
         return np.searchsorted(rows, walls[0][mine]).astype(np.intp), walls[1][mine], walls[2][mine]
 
     def _hold_to_fence(
@@ -546,14 +565,18 @@ class FleetManager:
         assert self.fence is not None
         n = positions.shape[0]
         out = np.zeros(n)
-        up = np.flatnonzero(airborne)
-        out[up] = outside_distance(positions[up], polygon)
-        held = airborne & np.isin(self.phase, (COVERING, RETURNING, WAITING))
+        inside = shapely.contains_xy(polygon, positions[:, 0], positions[:, 1])
+        away = np.flatnonzero(airborne & ~inside)
+        if away.size:  # the distance only of those outside (most ticks: none)
+            out[away] = outside_distance(positions[away], polygon)
+        held = airborne & in_phases(self.phase, COVERING, RETURNING, WAITING)
         band = np.where(held, outside_band(altitude, self.fence.low, self.fence.high), 0.0)
         for now, before, far, kind, what in (
             (out > 0.0, self._outside, out, "fence", "outside the fence"),
             (band > 0.0, self._out_of_band, band, "altitude", "outside the altitude band"),
         ):
+            if np.array_equal(now, before):
+                continue
             for row in np.flatnonzero(now != before):
                 phase = Phase(int(self.phase[row])).label
                 if now[row]:
