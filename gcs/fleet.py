@@ -241,13 +241,17 @@ class FleetManager:
         cleared = decisions.land
         if cleared and keep:
             # The lowest of those holding or on their way goes first: none descends through another.
+            # Of those in one layer (one altitude for several), the one nearest the boat.
             homing = np.flatnonzero(in_phases(self.phase, WAITING, RETURNING) & flying)
-            lowest = int(homing[np.argmin(tel.altitude[homing])]) if homing.size else -1
+            lowest = -1
+            if homing.size:
+                layer = homing[tel.altitude[homing] < tel.altitude[homing].min() + ALTITUDE_GAP_M]
+                lowest = int(layer[np.argmin(np.hypot(*(positions[layer] - usv).T))])
             clear = (
                 lowest >= 0
                 and not landing_now
                 and self.phase[lowest] == WAITING
-                and self._path_clear(lowest, 0.0, float(tel.altitude[lowest]), positions, tel.altitude, up)
+                and self._path_clear(lowest, 0.0, float(tel.altitude[lowest]), positions, tel.altitude, up, at=usv)
             )
             cleared = [self.ids[lowest]] if clear else []
         for uav in cleared:
@@ -348,6 +352,9 @@ class FleetManager:
             if sep:
                 up = (tel.flight != LANDED) & link_ok
                 self._keep_apart(command, stop_at, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
+            if self.separation_radius > 0.0 and returning.any():
+                up = (tel.flight != LANDED) & link_ok
+                self._homing_apart(command, stop_at, np.flatnonzero(returning), dt, up, tel.altitude, tel.velocity)
             if walls is not None:  # those in transit (not in the buffered cells): the fence alone
                 transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
                 self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
@@ -420,12 +427,16 @@ class FleetManager:
         altitude: NDArray[np.float64],
         candidates: NDArray[np.bool_],
         extra_m: float = 0.0,
+        at: NDArray[np.float64] | None = None,
     ) -> bool:
         """No other of ``candidates`` within the separation (and ``extra_m``) of ``row`` in the
-        plane and within a layer (ALTITUDE_GAP_M) of the altitudes from ``low`` to ``high`` it is
-        about to fly through."""
+        plane (and of ``at``, where it is going: the pad) and within a layer (ALTITUDE_GAP_M) of
+        the altitudes from ``low`` to ``high`` it is about to fly through."""
         gap = positions - positions[row]
         within = np.hypot(gap[:, 0], gap[:, 1]) < 2.0 * self.keep_radius + extra_m
+        if at is not None:
+            to_pad = positions - at
+            within |= np.hypot(to_pad[:, 0], to_pad[:, 1]) < 2.0 * self.separation_radius
         level = (altitude > low - ALTITUDE_GAP_M) & (altitude < high + ALTITUDE_GAP_M)
         blocking = candidates & within & level
         blocking[row] = False
@@ -500,6 +511,41 @@ class FleetManager:
             return
         self.separation_limited += int(changed.sum())
         command[cover_rows] = held
+
+    def _homing_apart(
+        self,
+        command: NDArray[np.float64],
+        stop_at: NDArray[np.float64],
+        homing: NDArray[np.intp],
+        dt: float,
+        airborne: NDArray[np.bool_],
+        altitude: NDArray[np.float64],
+        velocity: NDArray[np.float64],
+    ) -> None:
+        """UAVs on their way to the boat or holding at it, in one layer (fleets that give several
+        UAVs one altitude), are held in buffered cells among themselves: they wait their turn
+        apart, not on one point. And each keeps clear of the column under one landing."""
+        alt = altitude[homing]
+        mates = np.abs(alt[:, None] - alt[None, :]) < ALTITUDE_GAP_M
+        np.fill_diagonal(mates, False)
+        landing = np.flatnonzero(airborne & (self.phase == LANDING))
+        under = alt[:, None] < altitude[landing][None, :] + ALTITUDE_GAP_M + 1.0
+        pick = mates.any(axis=1) | under.any(axis=1)
+        if not pick.any():
+            return
+        rows = homing[pick]
+        command[rows] = limit_to_buffered_cells(
+            command[rows],
+            stop_at[rows],
+            self.keep_radius if mates[pick].any() else 0.0,
+            np.full(rows.size, dt),
+            self.accel[rows],
+            self.max_speed[rows],
+            obstacles=stop_at[landing],
+            near=under[pick],
+            obstacle_velocity=velocity[landing],
+            drift=velocity[rows] - self._predicted_velocity(rows),
+        )
 
     def _fence_walls(
         self, stop_at: NDArray[np.float64], rows: NDArray[np.intp], fence: FenceShape, dt: float

@@ -36,8 +36,7 @@ from gcs.fleet import Event, FleetManager, TickRecord
 from gcs.live import RunView
 from gcs.recording import Recorder, RecordingWriteError
 from gcs.regions import build_fence, build_region
-from gcs.separation import closest_approach
-from gcs.summary import ALTITUDE_GAP_M, RunMetrics
+from gcs.summary import RunMetrics
 from gcs.vehicles.base import Backend, PreflightError
 
 # The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose,
@@ -160,28 +159,6 @@ def model_based_gains(config: FleetConfig, controller: Any, mavlink: bool) -> di
     return out
 
 
-def crowded_starts(config: FleetConfig) -> str | None:
-    """The mock starts every UAV in the air at its start: two closer than the separation in one
-    layer are in breach from the first tick (over MAVLink they start on the ground and take turns)."""
-    separation = config.safety.min_separation_m
-    if separation <= 0.0 or len(config.uavs) < 2 or any(u.start is None for u in config.uavs):
-        return None
-    starts = np.array([u.start for u in config.uavs], dtype=float)
-    altitudes = np.array([config.uav_altitude(i) for i in range(len(config.uavs))])
-    a, b, d = closest_approach(starts)
-    close = (d < separation) & (np.abs(altitudes[a] - altitudes[b]) < ALTITUDE_GAP_M)
-    if not close.any():
-        return None
-    first = int(np.flatnonzero(close)[0])
-    ids = [u.id for u in config.uavs]
-    return (
-        f"{int(close.sum())} pairs of UAVs start closer than safety.min_separation_m ({separation:g} m) at"
-        f" altitudes less than {ALTITUDE_GAP_M:g} m apart (the first: {ids[a[first]]} and {ids[b[first]]},"
-        f" {d[first]:.1f} m): on the mock they start in the air, in breach from the first tick; give them"
-        f" altitudes {ALTITUDE_GAP_M:g} m apart (uavs[].altitude) or starts apart"
-    )
-
-
 def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
     if options.mock:
         from gcs.vehicles.mock import MockBackend
@@ -231,10 +208,6 @@ def run_fleet(
     scheduler = make_scheduler(config)
     for warning in scheduler.warnings:
         print(f"gcs: warning: {warning}", file=sys.stderr)
-    if options.mock:
-        crowded = crowded_starts(config)
-        if crowded is not None:
-            print(f"gcs: warning: {crowded}", file=sys.stderr)
     fence = build_fence(config)
     if fence is not None and fence.fixed is not None:
         boat = config.usv.start

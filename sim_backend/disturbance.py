@@ -27,3 +27,28 @@ class RotatingWind:
         """xi at times t: shape (..., 2)."""
         phase = self.omega * np.asarray(t, dtype=float)
         return self.amplitude * np.stack([np.cos(phase), np.sin(phase)], axis=-1)
+
+
+@dataclass
+class FromMissionStart:
+    """A disturbance in mission time: none before ``epoch`` (the mission's start in the plant's
+    time, later than 0 after the mock's preflight), then ``wind`` at t - epoch, so that xi(t) is
+    the paper's at every mission time t whatever came before."""
+
+    wind: RotatingWind
+    epoch: float = 0.0
+
+    @property
+    def amplitude(self) -> float:
+        return self.wind.amplitude
+
+    def at_list(self, times: list[float]) -> list[complex]:
+        if self.epoch == 0.0:
+            return self.wind.at_list(times)
+        since = [t - self.epoch if t >= self.epoch else 0.0 for t in times]  # epoch inf: calm
+        return [0j if t < self.epoch else z for t, z in zip(times, self.wind.at_list(since), strict=True)]
+
+    def at(self, t: ArrayLike) -> NDArray[np.float64]:
+        t = np.asarray(t, dtype=float)
+        started = t >= self.epoch
+        return np.where(started[..., None], self.wind.at(np.where(started, t - self.epoch, 0.0)), 0.0)

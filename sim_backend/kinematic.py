@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
 from sim_backend.boat import ChargingPads
-from sim_backend.disturbance import RotatingWind
+from sim_backend.disturbance import FromMissionStart, RotatingWind
 from sim_backend.plant import Law, VehiclePlant
 from sim_backend.profiles import VehicleProfile
 
@@ -34,9 +34,10 @@ _PHASE = np.array([LANDED, FLYING, FLYING, TAKING_OFF, LANDING, LANDED])
 class KinematicUsv:
     start: NDArray[np.float64]
     velocity: NDArray[np.float64]
+    epoch: float = 0.0  # when it sets off (the mission's start; later than 0 after a preflight)
 
     def position(self, t: float) -> NDArray[np.float64]:
-        return self.start + self.velocity * t
+        return self.start + self.velocity * max(t - self.epoch, 0.0)
 
 
 class KinematicFleet:
@@ -47,7 +48,7 @@ class KinematicFleet:
         position: NDArray[np.float64],
         altitude: NDArray[np.float64],
         usv: KinematicUsv,
-        wind: RotatingWind,
+        wind: RotatingWind | FromMissionStart,
         profiles: Sequence[VehicleProfile] | None = None,
         substeps: int = 10,
         physics_hz: float = 100.0,
@@ -55,25 +56,31 @@ class KinematicFleet:
         charge: ChargeModel | None = None,
         soc: NDArray[np.float64] | None = None,
         pads: int = 2,
+        at_home: NDArray[np.bool_] | None = None,
     ) -> None:
+        """``at_home``: UAVs that start on the ground where they are (not on the USV), to take
+        off from there before the mission (their ``altitude`` is where they will climb to)."""
         position = np.array(position, dtype=float).reshape(-1, 2)
         altitude = np.array(altitude, dtype=float)
+        self.home = np.zeros(position.shape[0], dtype=bool) if at_home is None else np.array(at_home, dtype=bool)
         n = position.shape[0]
         self.usv, self.wind, self.substeps = usv, wind, substeps
         self.power = power or PowerModel()
         self.charge = charge or ChargeModel()
         self.soc = np.ones(n) if soc is None else np.array(soc, dtype=float)
         self.t = 0.0
-        self.plant = VehiclePlant(np.column_stack([position, altitude]), profiles, wind, physics_hz)
+        start_z = np.where(self.home, 0.0, altitude)
+        self.plant = VehiclePlant(np.column_stack([position, start_z]), profiles, wind, physics_hz)
         self.plant.target_altitude[:] = altitude
-        for i in np.flatnonzero(altitude > 0):
+        for i in np.flatnonzero(start_z > 0):
             self.plant.set_law(int(i), Law.VELOCITY)
-        self.aboard = self.plant.law == Law.GROUND  # a UAV that starts on the ground starts on the USV
+        # A UAV that starts on the ground starts on the USV, unless it starts at a home of its own.
+        self.aboard = (self.plant.law == Law.GROUND) & ~self.home
         self.on_pad = np.zeros(n, dtype=bool)  # landed on one of its pads (and charging)
         self._on_pad_s = np.zeros(n)
         self._pads = ChargingPads(pads)
         self.velocity = np.zeros((n, 2))  # over the last step, as the ground sees it
-        self._airborne = np.ones(n, dtype=bool)
+        self._airborne = np.ones(n, dtype=bool)  # for the usual step, when all are on velocity commands
         self._sync()
 
     @property
@@ -101,7 +108,9 @@ class KinematicFleet:
             self._sync()
 
     def takeoff(self, i: int, altitude: float) -> None:
-        if self.plant.law[i] == Law.GROUND and self.aboard[i]:  # from the USV; not from the water
+        # From the USV, or the home it started at; not from the water.
+        if self.plant.law[i] == Law.GROUND and (self.aboard[i] or self.home[i]):
+            self.home[i] = False
             self.plant.target_altitude[i] = altitude
             self.plant.set_law(i, Law.CLIMB)
             self._sync()

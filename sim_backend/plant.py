@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_backend.disturbance import RotatingWind
+from sim_backend.disturbance import FromMissionStart, RotatingWind
 from sim_backend.profiles import IDEAL, VehicleProfile
 
 INTEGRAL_MAX = 10.0  # m/s^2, ArduPilot's PSC_NE_VEL_IMAX
@@ -138,7 +138,7 @@ class VehiclePlant:
         self,
         position: NDArray[np.float64],
         profiles: Sequence[VehicleProfile] | None,
-        wind: RotatingWind,
+        wind: RotatingWind | FromMissionStart,
         physics_hz: float = 100.0,
     ) -> None:
         self.position = np.array(position, dtype=float).reshape(-1, 3)

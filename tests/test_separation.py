@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,3 +110,51 @@ def test_closest_approach_lists_every_pair_once():
     a, b, d = closest_approach(np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]]))
     assert list(zip(a.tolist(), b.tolist(), strict=True)) == [(0, 1), (0, 2), (1, 2)]
     np.testing.assert_allclose(d, [5.0, 1.0, math.hypot(3.0, 3.0)])
+
+
+def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path):
+    """Every UAV of the paper's case started on one spot, all bound to 20 m: on the mock they
+    start on the ground there and take off in turns, each moving off the spot (gcs.takeoff);
+    the two that leave wait their turn at the boat apart; no pair in breach the whole run."""
+    import io
+
+    from gcs.config import load_fleet
+    from gcs.runner import RunOptions, run_fleet
+
+    root = Path(__file__).resolve().parents[1]
+    same = [f"uavs.{i}.start=[120, 160]" for i in range(8)]
+    config = load_fleet(root / "fleet.yaml", [*same, "uav_defaults.altitude=20"])
+    summary, status = run_fleet(
+        config, RunOptions(mock=True, rrd=tmp_path / "one-point.rrd", quiet=True), out=io.StringIO()
+    )
+    assert status == 0
+    assert summary["separation"]["breach_ticks"] == 0
+    assert summary["separation"]["closest_m"] >= 5.0
+    assert [e["kind"] for e in summary["events"]].count("landed") == 2  # the leave/return cycle still works
+    assert summary["tracking_error_m"]["settled_rms"] < 0.2
+
+
+def test_take_off_turns_by_hand():
+    from gcs.takeoff import clear_to_climb, spot_group, takeoff_rank, way_out
+
+    position = np.zeros((3, 2))
+    seen = np.ones(3, dtype=bool)
+    bound = np.array([20.0, 20.0, 30.0])
+    assert takeoff_rank(bound).tolist() == [2, 1, 0]  # the highest first; of equals the later row
+    assert spot_group(0, position, seen, bound, 5.0) == [1, 0]  # uav 2 is a layer up: not in it
+    told, flying, grounded = np.zeros(3, bool), np.zeros(3, bool), np.ones(3, bool)
+    low = np.zeros(3)
+    state = dict(told=told, flying=flying, grounded=grounded, altitude=low, separation=5.0)
+    assert [clear_to_climb(i, position, seen, bound, **state) for i in range(3)] == [False, False, True]
+    told[2], grounded[2], flying[2], low[2] = True, False, True, 30.0
+    assert clear_to_climb(1, position, seen, bound, **state) and not clear_to_climb(0, position, seen, bound, **state)
+    told[1], grounded[1], flying[1], low[1] = True, False, True, 20.0
+    assert not clear_to_climb(0, position, seen, bound, **state)  # uav 1 is in its layer, on the spot
+    way, far = way_out(1, [1, 0], 5.0)
+    np.testing.assert_allclose(way, [1.0, 0.0])
+    assert far == pytest.approx(6.0)  # two: the separation and a metre
+    position[1] = way * far
+    assert clear_to_climb(0, position, seen, bound, **state)  # it has gone: the last goes
+    assert way_out(0, [1, 0], 5.0) is None  # the last stays on the spot
+    _, far8 = way_out(0, list(range(8)), 5.0)
+    assert 2.0 * far8 * math.sin(math.pi / 8) == pytest.approx(6.0)  # neighbours 6 m apart

@@ -18,19 +18,17 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.config import ConfigError, FleetConfig, signing_key
 from gcs.control import PAPER_GAIN
 from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
-from gcs.summary import ALTITUDE_GAP_M
+from gcs.takeoff import MOVE_OUT_SPEED, clear_to_climb, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
-
-MOVE_OUT_SPEED = 2.0  # m/s: a vehicle sharing its spot and layer moves off it this fast, before the mission
-MOVE_OUT_MARGIN_M = 1.0  # and this much further than the separation
 
 
 class MavlinkBackend(Backend):
@@ -293,7 +291,7 @@ class MavlinkBackend(Backend):
         start = self.clock()
         told: set[str] = set()
         moving_out: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}  # uav -> (spot, way, how far)
-        self._spot_groups: list[list[str]] = []
+        self._spot_groups: list[list[int]] = []
         shown: dict[str, str] = {}
         said: dict[tuple[str, str, str], int] = {}
         first_said: dict[tuple[str, str, str], float] = {}
@@ -350,70 +348,45 @@ class MavlinkBackend(Backend):
                 for key, n in said.items()
             ]
 
-    def _layer_mates(self, uav: str, altitudes: dict[str, float]) -> list[str]:
-        """The vehicles (``uav`` among them) on its spot, within the separation, bound to its
-        layer (less than ALTITUDE_GAP_M from its altitude), in their take-off order."""
-        ids = list(self.vehicles)
-        position = self.telemetry().position
-        here = position[ids.index(uav)]
-        mates = [
-            other
-            for other, vehicle in self.vehicles.items()
-            if vehicle.position_seen
-            and float(np.hypot(*(position[ids.index(other)] - here))) < self.config.safety.min_separation_m
-            and abs(altitudes[other] - altitudes[uav]) < ALTITUDE_GAP_M
-        ]
-        return sorted(mates, key=lambda other: (altitudes[other], other), reverse=True)
+    def _takeoff_state(
+        self, altitudes: dict[str, float]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
+        """Positions, which were seen, and bound altitudes, in the vehicles' order."""
+        seen = np.array([v.position_seen for v in self.vehicles.values()])
+        bound = np.array([altitudes[uav] for uav in self.vehicles])
+        return self.telemetry().position, seen, bound
 
     def _way_out(self, uav: str, altitudes: dict[str, float]) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """Where a vehicle that shares its spot and layer with others goes once up: from the
-        spot, along a direction of its own (m mates: 2 pi j / m), as far as keeps every two of
-        them the separation apart (2 R sin(pi / m)) and the spot clear for the next."""
+        """Where a vehicle that shares its spot and layer with others goes once up (gcs.takeoff):
+        from its spot, a direction and how far; None if it need not move."""
         separation = self.config.safety.min_separation_m
-        me = self.vehicles[uav]
-        if separation <= 0.0 or not me.position_seen:
+        if separation <= 0.0 or not self.vehicles[uav].position_seen:
             return None
+        position, seen, bound = self._takeoff_state(altitudes)
+        i = list(self.vehicles).index(uav)
         # The group as it was when its first took off (those gone since are still in it).
-        mates = next((group for group in self._spot_groups if uav in group), None)
-        if mates is None:
-            mates = self._layer_mates(uav, altitudes)
-            self._spot_groups.append(mates)
-        if len(mates) < 2 or mates[-1] == uav:  # alone in its layer, or the last: nobody needs its room
-            return None
-        keep = separation + MOVE_OUT_MARGIN_M
-        far = max(keep, 0.5 * keep / math.sin(math.pi / len(mates)))
-        angle = 2.0 * math.pi * mates.index(uav) / len(mates)
-        spot = self.telemetry().position[list(self.vehicles).index(uav)].copy()
-        return spot, np.array([math.cos(angle), math.sin(angle)]), far
+        group = next((g for g in self._spot_groups if i in g), None)
+        if group is None:
+            group = spot_group(i, position, seen, bound, separation)
+            self._spot_groups.append(group)
+        way = way_out(i, group, separation)
+        return None if way is None else (position[i].copy(), way[0], way[1])
 
     def _clear_to_climb(self, uav: str, told: set[str], altitudes: dict[str, float]) -> bool:
-        """Vehicles on one spot (SITL's copters share a home) take off one after the other
-        (docs/safety.md): the one bound highest first, each once the last is a layer up, so that
-        none climbs through another; and one bound to the layer of one already up, once that
-        one has moved off the spot."""
-        separation = self.config.safety.min_separation_m
-        me = self.vehicles[uav]
-        if separation <= 0.0 or not me.position_seen:
-            return True
-        ids = list(self.vehicles)
-        position = self.telemetry().position
-        here = position[ids.index(uav)]
-        for other, vehicle in self.vehicles.items():
-            if other == uav or not vehicle.position_seen:
-                continue
-            if float(np.hypot(*(position[ids.index(other)] - here))) >= separation:
-                continue
-            if other in told and vehicle.stage is not Stage.FLYING and vehicle.rel_alt < ALTITUDE_GAP_M + 1.0:
-                return False  # still low on the way up: the next waits for a layer between them
-            if other in told and abs(altitudes[other] - altitudes[uav]) < ALTITUDE_GAP_M:
-                return False  # in the layer this one climbs to, still over the spot: it moves off first
-            if (
-                other not in told
-                and vehicle.stage is Stage.GROUND
-                and (altitudes[other], other) > (altitudes[uav], uav)
-            ):
-                return False  # bound higher: it goes first
-        return True
+        """Vehicles on one spot (SITL's copters share a home) take off in turns (gcs.takeoff)."""
+        position, seen, bound = self._takeoff_state(altitudes)
+        vehicles = list(self.vehicles.values())
+        return clear_to_climb(
+            list(self.vehicles).index(uav),
+            position,
+            seen,
+            bound,
+            told=np.array([other in told for other in self.vehicles]),
+            flying=np.array([v.stage is Stage.FLYING for v in vehicles]),
+            grounded=np.array([v.stage is Stage.GROUND for v in vehicles]),
+            altitude=np.array([v.rel_alt for v in vehicles]),
+            separation=self.config.safety.min_separation_m,
+        )
 
     def _not_ready(self) -> str:
         parts = []

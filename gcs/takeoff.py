@@ -1,0 +1,90 @@
+"""Take-off turns for vehicles that start on one spot (docs/safety.md): pure functions over
+arrays, used by both backends before the mission (SITL puts every copter at its home; on the
+mock, UAVs that start on one spot in one layer start on the ground there).
+
+- Vehicles within the separation of each other take off one after the other, the one bound
+  highest first (ties: the later row first), each once the last is a layer up
+  (ALTITUDE_GAP_M + 1 m), so that none climbs through another.
+- Vehicles that share their spot and their layer (bound less than ALTITUDE_GAP_M apart) cannot
+  be kept apart by altitude: each, once up, moves off the spot along a direction of its own
+  (the j-th of m: 2 pi j / m) as far as keeps every two of them the separation (and
+  MOVE_OUT_MARGIN_M) apart, R = max(s, s / (2 sin(pi / m))); the next climbs into the layer only
+  once it has gone. The last of a group stays on the spot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.summary import ALTITUDE_GAP_M
+
+MOVE_OUT_SPEED = 2.0  # m/s: a vehicle sharing its spot and layer moves off it this fast
+MOVE_OUT_MARGIN_M = 1.0  # and this much further than the separation
+CLIMBED_M = ALTITUDE_GAP_M + 1.0  # a vehicle this high is a layer above the next to take off
+
+
+def takeoff_rank(bound: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Each vehicle's place in the take-off order (0 first): highest bound altitude first, and
+    of equal ones the later row first."""
+    order = np.lexsort((-np.arange(bound.size), -np.asarray(bound, dtype=float)))
+    rank = np.empty(bound.size, dtype=np.intp)
+    rank[order] = np.arange(bound.size)
+    return rank
+
+
+def clear_to_climb(
+    i: int,
+    position: NDArray[np.float64],
+    seen: NDArray[np.bool_],
+    bound: NDArray[np.float64],
+    told: NDArray[np.bool_],
+    flying: NDArray[np.bool_],
+    grounded: NDArray[np.bool_],
+    altitude: NDArray[np.float64],
+    separation: float,
+) -> bool:
+    """Whether vehicle ``i`` may take off now (module doc). ``position`` (n, 2) and ``altitude``
+    (n,, above its spot) as last seen (``seen``); ``bound`` the altitudes they climb to; ``told``
+    those told to take off, ``flying`` those up and on velocity setpoints, ``grounded`` those on
+    the ground."""
+    if separation <= 0.0 or not seen[i]:
+        return True
+    gap = position - position[i]
+    close = seen & (np.hypot(gap[:, 0], gap[:, 1]) < separation)
+    close[i] = False
+    rank = takeoff_rank(bound)
+    for j in np.flatnonzero(close):
+        if told[j] and not flying[j] and altitude[j] < CLIMBED_M:
+            return False  # still low on the way up: the next waits for a layer between them
+        if told[j] and abs(bound[j] - bound[i]) < ALTITUDE_GAP_M:
+            return False  # in the layer this one climbs to, still over the spot: it moves off first
+        if not told[j] and grounded[j] and rank[j] < rank[i]:
+            return False  # it goes first
+    return True
+
+
+def spot_group(
+    i: int, position: NDArray[np.float64], seen: NDArray[np.bool_], bound: NDArray[np.float64], separation: float
+) -> list[int]:
+    """The vehicles (``i`` among them) on its spot, within the separation, bound to its layer,
+    in their take-off order."""
+    gap = position - position[i]
+    mates = np.flatnonzero(
+        seen & (np.hypot(gap[:, 0], gap[:, 1]) < separation) & (np.abs(bound - bound[i]) < ALTITUDE_GAP_M)
+    )
+    rank = takeoff_rank(bound)
+    return sorted(mates.tolist(), key=lambda j: rank[j])
+
+
+def way_out(i: int, group: list[int], separation: float) -> tuple[NDArray[np.float64], float] | None:
+    """Where vehicle ``i`` of ``group`` (its spot and layer, in take-off order) goes once up:
+    the direction (unit) and how far from the spot (module doc); None for one alone or the last."""
+    if separation <= 0.0 or len(group) < 2 or group[-1] == i:
+        return None
+    keep = separation + MOVE_OUT_MARGIN_M
+    far = max(keep, 0.5 * keep / math.sin(math.pi / len(group)))
+    angle = 2.0 * math.pi * group.index(i) / len(group)
+    return np.array([math.cos(angle), math.sin(angle)]), far
