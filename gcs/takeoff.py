@@ -88,3 +88,16 @@ def way_out(i: int, group: list[int], separation: float) -> tuple[NDArray[np.flo
     far = max(keep, 0.5 * keep / math.sin(math.pi / len(group)))
     angle = 2.0 * math.pi * group.index(i) / len(group)
     return np.array([math.cos(angle), math.sin(angle)]), far
+
+
+def move_out_velocity(
+    here: NDArray[np.float64], plan: tuple[NDArray[np.float64], NDArray[np.float64], float] | None
+) -> tuple[NDArray[np.float64], bool]:
+    """The velocity for a vehicle up on its spot: along its way out (``plan``: the spot, the
+    direction, how far) until it is that far from the spot, then none; and whether it is done."""
+    if plan is None:
+        return np.zeros(2), True
+    spot, way, far = plan
+    if float(np.hypot(*(here - spot))) < far:
+        return MOVE_OUT_SPEED * way, False
+    return np.zeros(2), True

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
 from gcs.config import ConfigError, FleetConfig
-from gcs.takeoff import MOVE_OUT_SPEED, clear_to_climb, spot_group, way_out
+from gcs.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, Flight, PreflightError, UavTelemetry, UsvTelemetry, Vehicle
 from sim_backend.disturbance import FromMissionStart, RotatingWind
 from sim_backend.kinematic import FLYING, LANDED, LANDING, TAKING_OFF, KinematicFleet, KinematicUsv
@@ -161,13 +161,9 @@ class MockBackend(Backend):
                     if way is not None:
                         moving[int(i)] = (f.position[i].copy(), way[0], way[1])
             for i in np.flatnonzero(f.phase == FLYING):
-                velocity = np.zeros(2)
-                if int(i) in moving:
-                    spot, way, far = moving[int(i)]
-                    if float(np.hypot(*(f.position[i] - spot))) < far:
-                        velocity = MOVE_OUT_SPEED * way
-                    else:
-                        del moving[int(i)]
+                velocity, done = move_out_velocity(f.position[i], moving.get(int(i)))
+                if done:
+                    moving.pop(int(i), None)
                 self.vehicles[ids[i]].send_velocity(velocity)
             if not waiting.any() and (f.phase == FLYING).all():
                 break

@@ -25,7 +25,7 @@ from gcs.config import ConfigError, FleetConfig, signing_key
 from gcs.control import PAPER_GAIN
 from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
-from gcs.takeoff import MOVE_OUT_SPEED, clear_to_climb, spot_group, way_out
+from gcs.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
@@ -308,14 +308,10 @@ class MavlinkBackend(Backend):
                     elif vehicle.stage is Stage.FLYING:
                         # Hold where it is until the mission starts; one that shares its spot and its
                         # layer with others first makes room for the next (docs/safety.md).
-                        velocity = np.zeros(2)
-                        if uav in moving_out:
-                            spot, way, far = moving_out[uav]
-                            here = self.telemetry().position[list(self.vehicles).index(uav)]
-                            if float(np.hypot(*(here - spot))) < far:
-                                velocity = MOVE_OUT_SPEED * way
-                            else:
-                                del moving_out[uav]
+                        here = self.telemetry().position[list(self.vehicles).index(uav)]
+                        velocity, done = move_out_velocity(here, moving_out.get(uav))
+                        if done:
+                            moving_out.pop(uav, None)
                         vehicle.send_velocity(velocity)
                     waiting = vehicle.waiting_for(now, said=False)  # what it says is reported below
                     line = f"{vehicle.stage.value}" + (f", waiting for {waiting}" if waiting else "")
