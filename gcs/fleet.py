@@ -29,7 +29,8 @@ from gcs.fence import FenceShape, fence_walls, outside_band, outside_distance
 from gcs.regions import Fence
 from gcs.separation import closest_approach, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
-from gcs.vehicles.base import Backend, Flight
+from gcs.takeoff import CLIMBED_M, transit_layer
+from gcs.vehicles.base import Backend, Flight, UsvTelemetry
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
@@ -52,6 +53,9 @@ SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separatio
 # Stopping points are held this far inside the fence: what a tick misses of a drift that changes
 # within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
 FENCE_INSET_M = 0.5
+# A UAV landing on the boat is somewhere within its recent straying from the pad: the largest
+# offset, forgotten over this long (a vehicle that cannot cancel the disturbance swings about it).
+SWING_MEMORY_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -109,12 +113,15 @@ class FleetManager:
         controller: Controller,
         scheduler: Scheduler,
         region: RegionMotion,
-        stopping: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+        stopping: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None,
         fence: Fence | None = None,
     ) -> None:
-        """``stopping``: each UAV's response tail (n, L - 1; ``VelocityResponse.tail``) and
-        acceleration limit (n,; inf: none), for separation by buffered Voronoi cells
-        (gcs.separation) and the fence; default: the ideal vehicle, which stops within its tick.
+        """``stopping``: each UAV's response tail (n, L - 1; ``VelocityResponse.tail``),
+        acceleration limit (n,; inf: none) and top speed (n,; inf: none), for separation by
+        buffered Voronoi cells (gcs.separation) and the fence; default: the ideal vehicle, which
+        stops within its tick. Commands are capped at the top speed where it is below the fleet
+        file's ``max_speed``: a setpoint the vehicle never reaches only winds up its controller
+        and makes a prediction of where it stops that it does not keep.
         ``fence``: where every setpoint must keep its UAV (gcs.fence; None: nowhere)."""
         self.config = config
         self.backend = backend
@@ -131,6 +138,8 @@ class FleetManager:
         self.since = np.zeros(n)  # when each UAV entered its phase
         self.waypoint = np.full((n, 2), np.nan)  # a returning UAV's target, flying to the USV
         self.caught_up = np.zeros(n, dtype=bool)  # its waypoint has reached the USV and rides on it
+        self.transit = np.full(n, np.nan)  # the layer a UAV on its way home holds (NaN: its own altitude)
+        self.swing = np.zeros(n)  # how far a landing UAV has strayed from the pad lately, m
         self.link_ok = np.ones(n, dtype=bool)
         self._targets = TargetHistory()
         self._repaired = False
@@ -138,7 +147,10 @@ class FleetManager:
         self.separation_radius = 0.5 * config.safety.min_separation_m
         # What the buffered cells keep: a little more, for what a tick of measurement misses.
         self.keep_radius = self.separation_radius + SEPARATION_MARGIN_M if self.separation_radius > 0.0 else 0.0
-        self.tail, self.accel = stopping if stopping is not None else (np.zeros((n, 1)), np.full(n, np.inf))
+        self.tail, self.accel, top_speed = (
+            stopping if stopping is not None else (np.zeros((n, 1)), np.full(n, np.inf), np.full(n, np.inf))
+        )
+        self.max_speed = np.minimum(self.max_speed, top_speed)
         self._sent = np.zeros((n, self.tail.shape[1], 2))  # the setpoints sent, newest first
         self.separation_limited = 0  # ticks x UAVs whose command the buffered cells changed
         self._breaching: set[tuple[int, int]] = set()  # pairs closer than the separation now
@@ -207,7 +219,9 @@ class FleetManager:
             self._set_phase(row, READY if self.phase[row] == COVERING else CHARGING, t)
             events.append(Event(t, uav, "grounded", f"on the ground while {was}; out of the tessellation"))
         gap = positions - usv
-        near_usv = np.hypot(gap[:, 0], gap[:, 1]) < self.config.transit.land_radius
+        offset = np.hypot(gap[:, 0], gap[:, 1])
+        near_usv = offset < self.config.transit.land_radius
+        self.swing = np.where(self.phase == LANDING, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
         for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
             self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
@@ -259,12 +273,21 @@ class FleetManager:
             vehicles[uav].land()  # it keeps tracking the USV on the way down
             self._set_phase(row, LANDING, t)
             landing_now = True
+        self.transit[~in_phases(self.phase, RETURNING, WAITING, LANDING)] = np.nan  # home: layer free
         for uav in decisions.leave:
             row = self.row[uav]
             self._set_phase(row, RETURNING, t)
             self.waypoint[row] = positions[row]
             self.caught_up[row] = False
-            events.append(Event(t, uav, "leave", decisions.why.get(uav, "")))
+            why = decisions.why.get(uav, "")
+            if keep:  # one altitude for several UAVs: home in a layer of its own, above them all
+                ceiling = self.fence.high if self.fence is not None else None
+                layer = transit_layer(row, self.altitude, self.transit[np.isfinite(self.transit)], ceiling)
+                if layer != self.altitude[row]:
+                    self.transit[row] = layer
+                    vehicles[uav].hold_altitude(layer)
+                    why = f"{why}; home at {layer:.0f} m" if why else f"home at {layer:.0f} m"
+            events.append(Event(t, uav, "leave", why))
         for uav in decisions.charged:
             self._set_phase(self.row[uav], READY, t)
             events.append(Event(t, uav, "charged"))
@@ -316,7 +339,9 @@ class FleetManager:
         feedforward = np.zeros((n, 2))
         if to_usv.any():
             before = self.waypoint[to_usv].copy()
-            self._fly_waypoints(to_usv, usv, usv_state.velocity, self.config.transit.speed, dt)
+            # Climbing to its transit layer: it holds where it left until it is a layer up.
+            climbing = np.isfinite(self.transit) & (tel.altitude < self.transit - (CLIMBED_M - ALTITUDE_GAP_M))
+            self._fly_waypoints(to_usv & ~climbing, usv, usv_state.velocity, self.config.transit.speed, dt)
             target[to_usv] = self.waypoint[to_usv]
             # The waypoint's own velocity is known: fed forward, the UAV follows it without lag.
             feedforward[to_usv] = (self.waypoint[to_usv] - before) / dt
@@ -351,7 +376,7 @@ class FleetManager:
                 walls = self._fence_walls(stop_at, controlled, fence_shape, dt)
             if sep:
                 up = (tel.flight != LANDED) & link_ok
-                self._keep_apart(command, stop_at, cover_rows, dt, up, tel.altitude, tel.velocity, walls)
+                self._keep_apart(command, stop_at, cover_rows, dt, up, tel.altitude, tel.velocity, walls, usv_state)
             if self.separation_radius > 0.0 and returning.any():
                 up = (tel.flight != LANDED) & link_ok
                 self._homing_apart(command, stop_at, np.flatnonzero(returning), dt, up, tel.altitude, tel.velocity)
@@ -475,9 +500,13 @@ class FleetManager:
         altitude: NDArray[np.float64],
         velocity: NDArray[np.float64],
         walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None,
+        usv: UsvTelemetry | None = None,
     ) -> None:
         """Hold each covering UAV's command to its buffered Voronoi cell, built on the UAVs'
         stopping points (gcs.separation), and inside the fence's ``walls`` (rows of the fleet).
+        A UAV landing is kept clear of as the pad (``usv``) grown by how far it has strayed from
+        it lately (``swing``): where it will be is known no better than that when it cannot
+        cancel the disturbance, and the pad moves as the boat does.
         The controller is not told of the cells (it is of the walls): fed back into FATII's
         adaptation (as its speed cap is) or into model_based's history, the held command made a
         fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
@@ -493,6 +522,11 @@ class FleetManager:
         top = np.where(phase == LAUNCHING, self.altitude[others][None, :], theirs)
         down = in_phases(phase, LANDING, WAITING) | ((phase == RETURNING) & self.caught_up[others][None, :])
         near = np.where(down, mine < theirs + band, (mine > theirs - band) & (mine < top + band))
+        at, moving, extra = stop_at[others], velocity[others], np.zeros(others.size)
+        if usv is not None:
+            onto = self.phase[others] == LANDING
+            at, moving = at.copy(), moving.copy()
+            at[onto], moving[onto], extra[onto] = usv.position, usv.velocity, self.swing[others[onto]]
         held = limit_to_buffered_cells(
             wanted,
             stop_at[cover_rows],
@@ -500,9 +534,10 @@ class FleetManager:
             np.full(cover_rows.size, dt),
             self.accel[cover_rows],
             self.max_speed[cover_rows],
-            obstacles=stop_at[others],
+            obstacles=at,
             near=near,
-            obstacle_velocity=velocity[others],
+            obstacle_velocity=moving,
+            obstacle_extra=extra,
             drift=velocity[cover_rows] - self._predicted_velocity(cover_rows),
             walls=self._walls_of(walls, cover_rows),
         )

@@ -127,11 +127,13 @@ def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controlle
     )
 
 
-def stopping_of(config: FleetConfig, dt: float, mavlink: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Each UAV's response tail (n, L - 1: the share of a setpoint still to come m ticks on) and
-    acceleration limit (n,), for separation (gcs.separation): from the vehicle model of its
-    profile (what model_based plans with), delayed by ``controller.latency_s`` (the positions'
-    age) as model_based's is."""
+def stopping_of(
+    config: FleetConfig, dt: float, mavlink: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Each UAV's response tail (n, L - 1: the share of a setpoint still to come m ticks on),
+    acceleration limit (n,) and top speed (n,), for separation (gcs.separation) and the commands'
+    cap: from the vehicle model of its profile (what model_based plans with), delayed by
+    ``controller.latency_s`` (the positions' age) as model_based's is."""
     from sim_backend.response import fleet_models
 
     models = fleet_models(config, dt, mavlink)
@@ -142,7 +144,8 @@ def stopping_of(config: FleetConfig, dt: float, mavlink: bool) -> tuple[NDArray[
     tail = np.zeros((len(tails), max(1, max(t.size for t in tails))))
     for row, t in enumerate(tails):
         tail[row, : t.size] = t
-    return tail, np.array([models[u.id].accel for u in config.uavs], dtype=float)
+    accel = np.array([models[u.id].accel for u in config.uavs], dtype=float)
+    return tail, accel, np.array([models[u.id].top_speed for u in config.uavs], dtype=float)
 
 
 def model_based_gains(config: FleetConfig, controller: Any, mavlink: bool) -> dict[str, dict[str, Any]]:

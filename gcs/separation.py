@@ -124,6 +124,7 @@ def limit_to_buffered_cells(
     obstacles: NDArray[np.float64] | None = None,
     near: NDArray[np.bool_] | None = None,
     obstacle_velocity: NDArray[np.float64] | None = None,
+    obstacle_extra: NDArray[np.float64] | None = None,
     drift: NDArray[np.float64] | None = None,
     walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> NDArray[np.float64]:
@@ -133,9 +134,10 @@ def limit_to_buffered_cells(
     stopping points that do not yield (landing or taking off at the boat); UAV i keeps 2 r from
     obstacle o where ``near[i, o]`` (their altitudes are close), all of it its own to keep, its
     limit taken relative to the obstacle's ``obstacle_velocity`` (k, 2): one riding the moving
-    boat is followed at the boat's speed, not stopped for. ``drift`` (m, 2): what moves each UAV
-    besides its setpoint (a wind its autopilot does not cancel: the velocity flown less the one
-    asked for), which the held command makes up for. ``walls``: more faces to stop at, as
+    boat is followed at the boat's speed, not stopped for. ``obstacle_extra`` (k,): more room to
+    keep from each obstacle, m (how far from the point given it may be). ``drift`` (m, 2): what
+    moves each UAV besides its setpoint (a wind its autopilot does not cancel: the velocity flown
+    less the one asked for), which the held command makes up for. ``walls``: more faces to stop at, as
     (rows, unit normals, distances) (the fence's: gcs.fence.fence_walls), in the same programme.
     Returns a new array; rows whose faces are all beyond a stop from full speed are the command
     unchanged."""
@@ -153,7 +155,8 @@ def limit_to_buffered_cells(
         towards = gap / length[:, None]
         i = np.concatenate([i, rows])
         normal = np.concatenate([normal, towards])
-        distance = np.concatenate([distance, length - 2.0 * radius])
+        room = 2.0 * radius if obstacle_extra is None else 2.0 * radius + obstacle_extra[cols]
+        distance = np.concatenate([distance, length - room])
         moving = (
             np.zeros(rows.size)
             if obstacle_velocity is None

@@ -101,3 +101,28 @@ def move_out_velocity(
     if float(np.hypot(*(here - spot))) < far:
         return MOVE_OUT_SPEED * way, False
     return np.zeros(2), True
+
+
+def transit_layer(
+    row: int, bound: NDArray[np.float64], taken: NDArray[np.float64], ceiling: float | None = None
+) -> float:
+    """The altitude UAV ``row`` flies home and waits at (docs/safety.md, "Altitude layers").
+
+    Its own ``bound`` altitude when no other UAV's is within ALTITUDE_GAP_M of it: crossing paths
+    are then a layer apart already. Otherwise (fleets that give several UAVs one altitude) the
+    lowest of the layers above every bound altitude, CLIMBED_M apart (the first CLIMBED_M above
+    the highest), that no UAV already homing holds (``taken``) and that is not above
+    ``ceiling`` (the fence's); its own when none is left."""
+    own = float(bound[row])
+    others = np.delete(np.asarray(bound, dtype=float), row)
+    if not np.any(np.abs(others - own) < ALTITUDE_GAP_M):
+        return own
+    held = np.asarray(taken, dtype=float)
+    top = float(np.max(bound))
+    for k in range(1, bound.size + 1):
+        layer = top + CLIMBED_M * k
+        if ceiling is not None and layer > ceiling:
+            break
+        if not np.any(np.abs(held - layer) < ALTITUDE_GAP_M):
+            return layer
+    return own

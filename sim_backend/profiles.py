@@ -72,6 +72,15 @@ class VehicleProfile:
     land_spool_s: float = 0.0  # s on the ground before its throttle is at the lower limit
     land_trigger_s: float = 0.0  # s on the ground, all conditions met, before "landed"
 
+    @property
+    def top_speed(self) -> float:
+        """The fastest it flies level, m/s: its own cap, or where the tilt's thrust meets the drag
+        (a setpoint beyond it is never reached; inf for the ideal vehicle)."""
+        if self.ideal:
+            return math.inf
+        cruise = math.sqrt(self.lean_accel_max / self.drag) if self.drag > 0.0 else math.inf
+        return min(self.max_speed, cruise)
+
     def replace(self, **changes: float) -> VehicleProfile:
         """This profile with some numbers changed (a sweep, a fit, a user's own tuning)."""
         known = {f.name for f in fields(self)}

@@ -56,8 +56,10 @@ def measure_response(profile: VehicleProfile, dt: float, physics_hz: float = 100
 
 def vehicle_model(profile: VehicleProfile, dt: float) -> VehicleModel:
     """model_based's model of a vehicle of ``profile``: its response, and the acceleration it
-    follows (the shaper's limit, or the tilt's where that is lower)."""
-    return VehicleModel(measure_response(profile, dt), min(profile.accel_max, profile.lean_accel_max))
+    follows (the shaper's limit, or the tilt's where that is lower), and the fastest it flies."""
+    return VehicleModel(
+        measure_response(profile, dt), min(profile.accel_max, profile.lean_accel_max), profile.top_speed
+    )
 
 
 def fleet_models(config: FleetConfig, dt: float, mavlink: bool) -> dict[str, VehicleModel]:

@@ -134,6 +134,51 @@ def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path
     assert summary["tracking_error_m"]["settled_rms"] < 0.2
 
 
+@pytest.mark.parametrize(
+    ("vehicle", "duration", "top_speed"),
+    [
+        ("px4", 70.0, 12.0),  # the leave at 30 s and the return at 60 s: returning UAVs orbit the boat
+        ("arducopter", 25.0, 11.2),  # the convergence from the spot: FATII asks for 60 m/s
+    ],
+)
+def test_lagging_vehicles_from_one_point_in_one_layer_are_kept_apart(tmp_path, vehicle, duration, top_speed):
+    """The same fleet on vehicles that cannot cancel the paper's disturbance (it needs 63 m/s^2):
+    UAVs on their way home fly in transit layers of their own above the covering one, and
+    commands are capped at what the vehicle flies (no prediction of where it stops from a 60 m/s
+    setpoint it never reaches). Before both: px4 873 breach ticks (0.18 m), arducopter 435 (1.3 m)."""
+    import io
+
+    from gcs.config import load_fleet
+    from gcs.runner import RunOptions, run_fleet
+
+    root = Path(__file__).resolve().parents[1]
+    same = [f"uavs.{i}.start=[120, 160]" for i in range(8)]
+    overrides = [*same, "uav_defaults.altitude=20", f"sim.vehicle={vehicle}", f"run.duration={duration}"]
+    config = load_fleet(root / "fleet.yaml", overrides)
+    summary, status = run_fleet(
+        config, RunOptions(mock=True, rrd=tmp_path / "lagging.rrd", quiet=True), out=io.StringIO()
+    )
+    assert status == 0
+    assert summary["separation"]["breach_ticks"] == 0
+    assert summary["separation"]["closest_m"] >= 5.0
+    assert summary["max_command_speed_mps"] == pytest.approx(top_speed, abs=0.05)
+    leaves = [e for e in summary["events"] if e["kind"] == "leave"]
+    if duration > 30.0:
+        assert [e["detail"].rsplit("home at ", 1)[-1] for e in leaves] == ["24 m", "28 m"]  # a layer each
+
+
+def test_transit_layers_by_hand():
+    from gcs.takeoff import CLIMBED_M, transit_layer
+
+    layered = np.array([10.0, 13.0, 16.0])
+    assert transit_layer(1, layered, np.array([])) == 13.0  # its own layer is its own: no climb
+    one = np.array([20.0, 20.0, 20.0, 26.0])
+    assert transit_layer(0, one, np.array([])) == 26.0 + CLIMBED_M  # above them all
+    assert transit_layer(1, one, np.array([26.0 + CLIMBED_M])) == 26.0 + 2 * CLIMBED_M  # the next is taken
+    assert transit_layer(1, one, np.array([26.0 + CLIMBED_M]), ceiling=31.0) == 20.0  # none under the ceiling
+    assert transit_layer(3, one, np.array([])) == 26.0  # alone in its layer
+
+
 def test_take_off_turns_by_hand():
     from gcs.takeoff import clear_to_climb, spot_group, takeoff_rank, way_out
 

@@ -130,3 +130,4 @@ class VehicleModel:
 
     response: VelocityResponse
     accel: float = math.inf  # m/s^2 (the autopilot's acceleration limit; inf: none)
+    top_speed: float = math.inf  # m/s: the fastest it flies (inf: no limit)

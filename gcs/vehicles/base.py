@@ -84,6 +84,11 @@ class Vehicle(ABC):
         """Fly at this horizontal ENU velocity (m/s), holding altitude, until the next command."""
 
     @abstractmethod
+    def hold_altitude(self, altitude: float) -> None:
+        """From now on, hold ``altitude`` metres under the velocity commands (a transit layer:
+        docs/safety.md). A vehicle not flying under them keeps it for when it is."""
+
+    @abstractmethod
     def land(self) -> None:
         """Land on the USV's pad (the USV is where the vehicle is told to be)."""
 

@@ -56,6 +56,9 @@ class MockVehicle(Vehicle):
             velocity = np.array([velocity[0], velocity[1], climb])
         f.send(i, velocity)
 
+    def hold_altitude(self, altitude: float) -> None:
+        self._fleet.plant.target_altitude[self._i] = altitude
+
     def land(self) -> None:
         self._fleet.land(self._i)
 

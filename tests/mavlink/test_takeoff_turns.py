@@ -72,3 +72,37 @@ def test_vehicles_on_one_spot_bound_to_one_layer_make_room_for_each_other(tmp_pa
     separation = json.loads(summary.read_text())["separation"]
     assert separation["breach_ticks"] == 0
     assert separation["closest_m"] >= 5.0
+
+
+def test_a_uav_leaving_one_layer_flies_home_a_layer_above_it(tmp_path):
+    """Three vehicles bound to one altitude (4 m), one sent home at 1 s: over MAVLink it climbs to
+    a transit layer of its own (4 m above the highest bound altitude) before it heads for the
+    boat, and lands from there (gcs in its own process, the vehicles over UDP)."""
+    import numpy as np
+
+    from gcs.recording import read_run
+
+    port = free_port()
+    starts = {"uav1": [40.0, 40.0], "uav2": [160.0, 60.0], "uav3": [100.0, 160.0]}
+    uavs = [
+        {"id": uav, "start": start, "endpoint": f"udpin:127.0.0.1:{port}", "sysid": k}
+        for k, (uav, start) in enumerate(starts.items(), start=1)
+    ]
+    path = fleet_file(tmp_path, uavs, run={"duration": 9.0}, battery={"schedule": [{"at": 1, "leave": ["uav1"]}]})
+    summary_path, rrd = tmp_path / "summary.json", tmp_path / "run.rrd"
+    with mock_vehicles(path):
+        proc = gcs("run", "--fleet", str(path), "--summary", str(summary_path), "--rrd", str(rrd))
+        status, _, err = finish(proc)
+    assert status == 0, err[-2000:]
+    summary = json.loads(summary_path.read_text())
+    leave = [e for e in summary["events"] if e["kind"] == "leave"]
+    assert len(leave) == 1 and leave[0]["detail"].endswith("home at 8 m")
+    assert summary["separation"]["breach_ticks"] == 0
+    run = read_run(rrd)
+    altitude, x = run.state["altitude"][:, 0].astype(float), run.state["x"][:, 0].astype(float)
+    assert altitude.max() > 7.5  # up in its layer, 4 m above the others
+    gone = int(np.argmax(run.t > 1.0))  # when it was told to leave
+    climbed = gone + int(np.argmax(altitude[gone:] >= 7.0))  # a layer (3 m) above the others
+    assert climbed > gone and abs(x[climbed] - x[gone]) < 1.0  # it held where it left until then
+    assert abs(x[-1] - x[gone]) > 10.0  # and then went home
+    assert np.all(run.state["altitude"][:, 1:].astype(float) < 5.0)  # the others kept theirs

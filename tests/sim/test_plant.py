@@ -33,6 +33,17 @@ def run(plant: VehiclePlant, seconds: float, dt: float = 0.02, t0: float = 0.0, 
     return t
 
 
+@pytest.mark.parametrize("profile", [ARDUCOPTER, PX4])
+def test_a_vehicle_asked_for_more_than_its_top_speed_flies_at_it(profile):
+    """top_speed (the cap gcs holds commands to): PX4's own cap; ArduCopter's is none, but its
+    lean limit against the drag ends at about 11 m/s, where a 60 m/s setpoint leaves it."""
+    plant = flying(profile)
+    plant.command_velocity(0, np.array([60.0, 0.0]), 0.0)
+    run(plant, 30.0)
+    assert math.isinf(IDEAL.top_speed)
+    assert float(np.hypot(*plant.velocity[0, :2])) == pytest.approx(profile.top_speed, rel=0.02)
+
+
 def test_an_ideal_vehicle_moves_exactly_as_eq_1_says():
     """p(t + dt) = p(t) + u dt + the integral of xi, for any held u (the midpoint rule is exact
     for the rotating wind's integral to its quadrature order)."""

@@ -476,6 +476,10 @@ class MavlinkVehicle(Vehicle):
             self.stage = Stage.LANDING
             self._start(self._land_task())
 
+    def hold_altitude(self, altitude: float) -> None:
+        """The altitude the velocity setpoints' vertical part holds from now on (a transit layer)."""
+        self.target_altitude = altitude
+
     def land_here(self) -> None:
         if self.stage in (Stage.FLYING, Stage.TAKEOFF, Stage.LANDING) and self.autopilot is not None:
             self.stage = Stage.LANDING
