@@ -56,6 +56,7 @@ FENCE_INSET_M = 0.5
 # A UAV landing on the boat is somewhere within its recent straying from the pad: the largest
 # offset, forgotten over this long (a vehicle that cannot cancel the disturbance swings about it).
 SWING_MEMORY_S = 2.0
+RISING_CLEAR_S = 3.0  # a UAV climbing to its transit layer heads home at once if none is this near
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,9 @@ class FleetManager:
         self.caught_up = np.zeros(n, dtype=bool)  # its waypoint has reached the USV and rides on it
         self.transit = np.full(n, np.nan)  # the layer a UAV on its way home holds (NaN: its own altitude)
         self.swing = np.zeros(n)  # how far a landing UAV has strayed from the pad lately, m
+        same = np.abs(self.altitude[:, None] - self.altitude[None, :]) < ALTITUDE_GAP_M
+        np.fill_diagonal(same, False)
+        self._shared = same.any(axis=1)  # its altitude is another's too: home in a transit layer
         self.link_ok = np.ones(n, dtype=bool)
         self._targets = TargetHistory()
         self._repaired = False
@@ -225,7 +229,16 @@ class FleetManager:
         for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
             self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
-        # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out.
+        # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
+        # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
+        home_altitude = tel.altitude
+        if self._shared.any() and self.separation_radius > 0.0:
+            held = np.isfinite(self.transit)
+            ceiling = self.fence.high if self.fence is not None else None
+            first = self._shared.argmax()
+            next_layer = transit_layer(int(first), self.altitude, self.transit[held], ceiling)
+            home_altitude = np.where(held, np.fmax(tel.altitude, self.transit), tel.altitude)
+            home_altitude = np.where(self._shared & ~held, np.maximum(home_altitude, next_layer), home_altitude)
         statuses = [
             UavStatus(uav, phase, position, since, soc, altitude)
             for uav, phase, position, since, soc, altitude in zip(
@@ -234,7 +247,7 @@ class FleetManager:
                 positions,
                 self.since.tolist(),
                 tel.battery.tolist(),
-                tel.altitude.tolist(),
+                home_altitude.tolist(),
                 strict=True,
             )
         ]
@@ -273,7 +286,11 @@ class FleetManager:
             vehicles[uav].land()  # it keeps tracking the USV on the way down
             self._set_phase(row, LANDING, t)
             landing_now = True
-        self.transit[~in_phases(self.phase, RETURNING, WAITING, LANDING)] = np.nan  # home: layer free
+        # A layer is held on the way home and while waiting: one landing leaves it (and the boat's
+        # column rules keep those above it clear of it on its way down).
+        self.transit[~in_phases(self.phase, RETURNING, WAITING)] = np.nan
+        if keep and np.isfinite(self.transit).any():
+            self._step_down(positions, tel.altitude, up)
         for uav in decisions.leave:
             row = self.row[uav]
             self._set_phase(row, RETURNING, t)
@@ -339,9 +356,21 @@ class FleetManager:
         feedforward = np.zeros((n, 2))
         if to_usv.any():
             before = self.waypoint[to_usv].copy()
-            # Climbing to its transit layer: it holds where it left until it is a layer up.
-            climbing = np.isfinite(self.transit) & (tel.altitude < self.transit - (CLIMBED_M - ALTITUDE_GAP_M))
-            self._fly_waypoints(to_usv & ~climbing, usv, usv_state.velocity, self.config.transit.speed, dt)
+            # Climbing to its transit layer: it holds where it left until it is a layer up, if
+            # another UAV of the layer it leaves is near (within what it flies in RISING_CLEAR_S).
+            rising = (
+                (self.phase == RETURNING)
+                & np.isfinite(self.transit)
+                & (tel.altitude < self.transit - (CLIMBED_M - ALTITUDE_GAP_M))
+            )
+            for row in np.flatnonzero(rising):
+                gap = positions - positions[row]
+                reach = 2.0 * self.keep_radius + self.config.transit.speed * RISING_CLEAR_S
+                near = up & (np.hypot(gap[:, 0], gap[:, 1]) < reach)
+                near &= np.abs(tel.altitude - tel.altitude[row]) < ALTITUDE_GAP_M
+                near[row] = False
+                rising[row] = bool(near.any())
+            self._fly_waypoints(to_usv & ~rising, usv, usv_state.velocity, self.config.transit.speed, dt)
             target[to_usv] = self.waypoint[to_usv]
             # The waypoint's own velocity is known: fed forward, the UAV follows it without lag.
             feedforward[to_usv] = (self.waypoint[to_usv] - before) / dt
@@ -546,6 +575,24 @@ class FleetManager:
             return
         self.separation_limited += int(changed.sum())
         command[cover_rows] = held
+
+    def _step_down(self, positions: NDArray[np.float64], altitude: NDArray[np.float64], up: NDArray[np.bool_]) -> None:
+        """UAVs in transit layers move down a layer (CLIMBED_M) where it is free, down to the first:
+        the next to land comes down from the lowest layer, not from where it was when it left (a
+        climb over MAVLink's 1.5 m/s descent is seconds of battery per layer). A layer is free when
+        no other UAV holds it, and nobody is within the separation in the plane and a layer of the
+        altitudes on the way down."""
+        first = float(self.altitude.max()) + CLIMBED_M
+        for row in np.flatnonzero(np.isfinite(self.transit))[np.argsort(self.transit[np.isfinite(self.transit)])]:
+            lower = float(self.transit[row]) - CLIMBED_M
+            if lower < first - 1e-9 or altitude[row] < self.transit[row] - 1.0:  # at the first, or not up yet
+                continue
+            others = np.delete(self.transit, row)
+            if np.any(np.abs(others[np.isfinite(others)] - lower) < ALTITUDE_GAP_M):
+                continue
+            if self._path_clear(int(row), lower, float(self.transit[row]), positions, altitude, up):
+                self.transit[row] = lower
+                self.backend.vehicles[self.ids[row]].hold_altitude(lower)
 
     def _homing_apart(
         self,

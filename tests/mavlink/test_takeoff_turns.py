@@ -75,15 +75,15 @@ def test_vehicles_on_one_spot_bound_to_one_layer_make_room_for_each_other(tmp_pa
 
 
 def test_a_uav_leaving_one_layer_flies_home_a_layer_above_it(tmp_path):
-    """Three vehicles bound to one altitude (4 m), one sent home at 1 s: over MAVLink it climbs to
-    a transit layer of its own (4 m above the highest bound altitude) before it heads for the
-    boat, and lands from there (gcs in its own process, the vehicles over UDP)."""
+    """Three vehicles bound to one altitude (4 m), one sent home at 1 s with another 8 m from it:
+    over MAVLink it climbs to a transit layer of its own (4 m above the highest bound altitude)
+    before it heads for the boat (gcs in its own process, the vehicles over UDP)."""
     import numpy as np
 
     from gcs.recording import read_run
 
     port = free_port()
-    starts = {"uav1": [40.0, 40.0], "uav2": [160.0, 60.0], "uav3": [100.0, 160.0]}
+    starts = {"uav1": [40.0, 40.0], "uav2": [48.0, 40.0], "uav3": [100.0, 160.0]}
     uavs = [
         {"id": uav, "start": start, "endpoint": f"udpin:127.0.0.1:{port}", "sysid": k}
         for k, (uav, start) in enumerate(starts.items(), start=1)
