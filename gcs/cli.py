@@ -84,6 +84,20 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--kind", choices=["map", "errors"], default="map", help="map: six panels; errors: curves")
     plot.add_argument("--at", help="map: the times of the panels, e.g. 0,30,31,60,61,100 (default: key moments)")
     plot.add_argument("--vs", type=Path, metavar="OTHER.rrd", help="errors: overlay a second run")
+    sweep = sub.add_parser(
+        "sweep",
+        help="many mock runs over a grid of fleet-file values, on Dask; `gcs sweep report RESULTS` (docs/sweeps.md)",
+    )
+    sweep.add_argument("file", type=Path, help="the sweep file (YAML: base, set, seeds, axes, out), or `report`")
+    sweep.add_argument("results", nargs="?", type=Path, help="with `report`: the results file (Parquet)")
+    sweep.add_argument("--out", type=Path, help="with `report`: where the tables and PNGs go (default RESULTS-report/)")
+    sweep.add_argument(
+        "--figure", action="append", default=[], help="with `report`: a summary figure to report (repeatable)"
+    )
+    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
+    sweep.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:8786, instead of a local cluster")
+    sweep.add_argument("--retry-failed", action="store_true", help="run again the runs whose rows hold an error")
+
     bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
     bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     scenario = bench_sub.add_parser("run", help="wall time of a whole mock run, recording included")
@@ -121,6 +135,32 @@ def build_parser() -> argparse.ArgumentParser:
     cov.add_argument("--seed", type=int, default=0, help="seed of the points")
     cov.add_argument("--json", type=Path, help="write the results here as JSON")
     return parser
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from gcs.sweep import run_sweep
+
+    if str(args.file) == "report":
+        from gcs.sweep_report import DEFAULT_FIGURES, report
+
+        if args.results is None:
+            raise ConfigError("gcs sweep report", None, "which results file? gcs sweep report RESULTS.parquet")
+        text, written = report(args.results, args.out, tuple(args.figure) or DEFAULT_FIGURES)
+        print(text)
+        for path in written:
+            print(f"wrote {path}")
+        return EXIT_OK
+    if args.results is not None:
+        raise ConfigError("gcs sweep", None, f"one sweep file, not two: {args.file} {args.results}")
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", None, f"must be at least 1, got {args.workers}")
+    result = run_sweep(args.file, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed)
+    print(
+        f"{result.ran} runs done ({result.failed} failed), {result.skipped} already in {result.out}",
+        flush=True,
+    )
+    return EXIT_FAILURE if result.failed else EXIT_OK
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -282,7 +322,14 @@ def _numbers(option: str, text: str, kind: type) -> list:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {"run": _cmd_run, "sim": _cmd_sim, "inspect": _cmd_inspect, "bench": _cmd_bench, "plot": _cmd_plot}
+    handlers = {
+        "run": _cmd_run,
+        "sim": _cmd_sim,
+        "inspect": _cmd_inspect,
+        "bench": _cmd_bench,
+        "plot": _cmd_plot,
+        "sweep": _cmd_sweep,
+    }
     try:
         return handlers[args.command](args)
     except ConfigError as exc:
@@ -290,6 +337,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (`| head`): nothing more to say, and no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

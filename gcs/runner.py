@@ -7,8 +7,9 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from datetime import datetime
@@ -56,6 +57,26 @@ class RunOptions:
     source: str = "fleet file"
     live: bool | None = None  # the live table: None on a terminal only
     viewer: bool = False  # also stream to a rerun viewer, where there is a display
+    record: bool = True  # write the recording (a sweep's runs: only on request)
+
+
+class _NoRecording:
+    """What the loop records to when nothing is written (a sweep's runs): the summary is the record."""
+
+    dropped_event = None
+    footer_warning = None
+
+    def add_tick(self, record: TickRecord) -> None:
+        pass
+
+    def add_events(self, events: Sequence[Event]) -> None:
+        pass
+
+    def drain(self) -> None:
+        pass
+
+    def close(self, end: dict[str, Any]) -> None:
+        pass
 
 
 def display_available() -> bool:
@@ -184,6 +205,9 @@ class _Stop:
 
 @contextmanager
 def _signals_to(handler: _Stop) -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():  # a sweep's worker: its pool's signals
+        yield
+        return
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         for sig in previous:
@@ -249,19 +273,21 @@ def run_fleet(
             f" the recording is still written: open it with `rerun {rrd}` where there is one",
             file=sys.stderr,
         )
-    recorder = Recorder(
-        rrd,
-        info,
-        dump_fleet(config),
-        flush_every=min(MAX_BATCH_TICKS, max(1, round(MAX_FLUSH_S / dt))),
-        flush_every_s=FLUSH_EVERY_S,
-        max_flush_s=MAX_FLUSH_S,
-        sigma=config.density.sigma,
-        viewer=viewer,
-        # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
-        # time cannot: there a batch the writer has no room for is dropped, and counted.
-        wait_for_writer=options.mock,
-    )
+    recorder: Recorder | _NoRecording = _NoRecording()
+    if options.record:
+        recorder = Recorder(
+            rrd,
+            info,
+            dump_fleet(config),
+            flush_every=min(MAX_BATCH_TICKS, max(1, round(MAX_FLUSH_S / dt))),
+            flush_every_s=FLUSH_EVERY_S,
+            max_flush_s=MAX_FLUSH_S,
+            sigma=config.density.sigma,
+            viewer=viewer,
+            # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
+            # time cannot: there a batch the writer has no room for is dropped, and counted.
+            wait_for_writer=options.mock,
+        )
     metrics = RunMetrics(
         settle_s=config.run.settle_s,
         dt=dt,
@@ -380,7 +406,7 @@ def run_fleet(
         uavs=len(ids),
         events=[e.as_dict() for e in events],
         wall_time_s=wall,
-        rrd=str(rrd),
+        rrd=str(rrd) if options.record else None,
         interrupted=interrupted,
         battery_base=battery_base(config),
         late_ticks=late,
