@@ -98,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:8786, instead of a local cluster")
     sweep.add_argument("--retry-failed", action="store_true", help="run again the runs whose rows hold an error")
 
+    tune = sub.add_parser("tune", help="an Optuna study over a controller's gains, its trials on Dask (docs/sweeps.md)")
+    tune.add_argument("file", type=Path, help="the tune file (YAML: base, set, params, objective, seeds, held_out)")
+    tune.add_argument("--trials", type=int, help="trials in the study, those already run included (default: trials:)")
+    tune.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
+    tune.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:8786, instead of a local cluster")
+
     bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
     bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     scenario = bench_sub.add_parser("run", help="wall time of a whole mock run, recording included")
@@ -127,6 +133,13 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--every", type=_positive_float, default=300.0, help="RSS sampled every this many s of mission")
     soak.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     soak.add_argument("--json", type=Path, help="write the samples here as JSON")
+    bsw = bench_sub.add_parser("sweep", help="runs per minute on Dask with 1, 2, all cores, against one process")
+    bsw.add_argument("--fleet", type=Path, help="the fleet file of every run (default: fleet.yaml)")
+    bsw.add_argument("--runs", type=int, default=16, help="how many runs (seeds 0..N-1)")
+    bsw.add_argument("--duration", type=_positive_float, default=20.0, help="seconds of mission per run")
+    bsw.add_argument("--cores", help="worker counts to try, comma separated (default: 1, 2 and all)")
+    bsw.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    bsw.add_argument("--json", type=Path, help="write the results here as JSON")
     cov = bench_sub.add_parser("coverage", help="the coverage engine's speed and accuracy, n = 8 to 2048")
     cov.add_argument("--n", default="8,32,128,512,2048", help="fleet sizes (comma separated)")
     cov.add_argument("--polygon", help="'square', a file (GeoJSON or a list of [x, y], metres) or an inline list")
@@ -161,6 +174,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         flush=True,
     )
     return EXIT_FAILURE if result.failed else EXIT_OK
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from gcs.tune import run_tune
+
+    for option, value in (("--trials", args.trials), ("--workers", args.workers)):
+        if value is not None and value < 1:
+            raise ConfigError(option, None, f"must be at least 1, got {value}")
+    result = run_tune(args.file, trials=args.trials, workers=args.workers, scheduler=args.scheduler)
+    held = f"{result.held_out:.4g}" if result.held_out is not None else "none"
+    base = f"{result.held_out_base:.4g}" if result.held_out_base is not None else "none"
+    print(f"best {result.best} = {result.best_value:.4g}; on the held-out floods {held} (the base's gains: {base})")
+    print(f"wrote {result.out}")
+    return EXIT_OK
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -297,6 +324,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from gcs.bench_soak import bench_soak
 
         return bench_soak(args.fleet, args.hours, args.every, args.overrides, args.json)
+    if args.bench == "sweep":
+        from gcs.bench_sweep import bench_sweep
+
+        if args.runs < 1:
+            raise ConfigError("--runs", None, f"must be at least 1, got {args.runs}")
+        cores = _numbers("--cores", args.cores, int) if args.cores else None
+        if cores is not None and min(cores) < 1:
+            raise ConfigError("--cores", None, f"worker counts must be at least 1, got {args.cores}")
+        return bench_sweep(args.fleet, args.runs, args.duration, args.overrides, cores, args.json)
     if args.bench == "coverage":
         from gcs.bench_coverage import bench_coverage
 
@@ -329,6 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bench": _cmd_bench,
         "plot": _cmd_plot,
         "sweep": _cmd_sweep,
+        "tune": _cmd_tune,
     }
     try:
         return handlers[args.command](args)
