@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, TypeVar
 
 import numpy as np
 import yaml
@@ -31,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from gcs import __version__
 from gcs.config import ConfigError, FleetConfig, load_fleet
 
+Spec = TypeVar("Spec", bound=BaseModel)
 KEY_COLUMN = "run_key"  # a run's identity: its axes' values and its seed (what a restart skips)
 BASE_COLUMN = "sweep_base"  # what every run shares: the base file's text and the `set` values
 ERROR_COLUMN = "error"  # None, or why the run gave no summary (it raised, or ran out of time)
@@ -162,8 +163,9 @@ def sweep_points(spec: SweepSpec) -> list[SweepPoint]:
     return [SweepPoint(dict(zip(keys, combo, strict=True)), seed) for combo in combos for seed in spec.seed_list()]
 
 
-def load_sweep(path: str | Path) -> SweepSpec:
-    """Read and check a sweep file; every problem is a ``ConfigError`` naming the key."""
+def load_spec(path: str | Path, model: type[Spec], expected: str) -> Spec:
+    """Read and check a sweep's or a tune's file as ``model``; every problem is a ``ConfigError``
+    naming the key (``expected``: what the file should hold, for one that is not a mapping)."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -172,13 +174,18 @@ def load_sweep(path: str | Path) -> SweepSpec:
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), None, f"not YAML: {exc}") from None
     if not isinstance(data, dict):
-        raise ConfigError(str(path), None, "expected a mapping with base:, axes:, ...")
+        raise ConfigError(str(path), None, f"expected a mapping with {expected}")
     try:
-        return SweepSpec.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
         error = exc.errors(include_url=False)[0]
         key = ".".join(str(part) for part in error["loc"])
         raise ConfigError(str(path), key or None, error["msg"]) from None
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read and check a sweep file."""
+    return load_spec(path, SweepSpec, "base:, axes:, ...")
 
 
 def flatten_summary(summary: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gcs.config import ConfigError, FleetConfig, load_fleet
-from gcs.sweep import ERROR_COLUMN, _check_versions, _connect, run_point
+from gcs.sweep import ERROR_COLUMN, _check_versions, _connect, load_spec, run_point
 
 
 class Param(BaseModel):
@@ -76,20 +76,8 @@ class TuneSpec(BaseModel):
 
 
 def load_tune(path: str | Path) -> TuneSpec:
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(str(path), None, f"cannot read it: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(path), None, f"not YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(str(path), None, "expected a mapping with base:, params:, ...")
-    try:
-        return TuneSpec.model_validate(data)
-    except ValidationError as exc:
-        error = exc.errors(include_url=False)[0]
-        raise ConfigError(str(path), ".".join(str(p) for p in error["loc"]) or None, error["msg"]) from None
+    """Read and check a tune file."""
+    return load_spec(path, TuneSpec, "base:, params:, ...")
 
 
 def suggest(trial: Any, params: dict[str, Param]) -> dict[str, Any]:
