@@ -578,8 +578,8 @@ class FleetManager:
 
     def _step_down(self, positions: NDArray[np.float64], altitude: NDArray[np.float64], up: NDArray[np.bool_]) -> None:
         """UAVs in transit layers move down a layer (CLIMBED_M) where it is free, down to the first:
-        the next to land comes down from the lowest layer, not from where it was when it left (a
-        climb over MAVLink's 1.5 m/s descent is seconds of battery per layer). A layer is free when
+        the next to land comes down from the lowest layer, not from where it was when it left (each
+        layer is 2.7 s more of MAVLink's 1.5 m/s descent, in battery). A layer is free when
         no other UAV holds it, and nobody is within the separation in the plane and a layer of the
         altitudes on the way down."""
         first = float(self.altitude.max()) + CLIMBED_M
