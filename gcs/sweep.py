@@ -17,7 +17,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -227,14 +226,8 @@ def run_point(
             raise RunTimeLimit(f"over its time limit of {time_limit_s:g} s")
 
     try:
-        with tempfile.TemporaryDirectory(prefix="gcs-sweep-") as scratch:
-            options = RunOptions(
-                mock=True,
-                quiet=True,
-                rrd=Path(rrd) if rrd else Path(scratch) / "run.rrd",
-                record=rrd is not None,
-            )
-            summary, status = run_fleet(config, options, out=io.StringIO(), on_tick=watch)
+        options = RunOptions(mock=True, quiet=True, rrd=Path(rrd) if rrd else None, record=rrd is not None)
+        summary, status = run_fleet(config, options, out=io.StringIO(), on_tick=watch)
         row.update(flatten_summary(summary))
         row["status"] = status
     except Exception as exc:  # the sweep's record of it, not the end of the sweep
