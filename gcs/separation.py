@@ -91,27 +91,60 @@ def closest_feasible(
 ) -> NDArray[np.float64]:
     """argmin |v - wanted| subject to normals[k] . v <= limits[k] (2-D). If no v meets them all
     (faces closing in from both sides), the one that breaks the worst of them least."""
-    if normals.shape[0] == 0 or np.all(normals @ wanted <= limits + FEASIBLE_TOL):
-        return wanted
-    candidates = [wanted]
-    # Projections onto each face's line.
-    excess = normals @ wanted - limits
-    candidates += list(wanted[None, :] - excess[:, None] * normals)
-    # Each pair of lines' crossing.
-    k = normals.shape[0]
-    for a in range(k):
-        for b in range(a + 1, k):
-            matrix = np.array([normals[a], normals[b]])
-            det = matrix[0, 0] * matrix[1, 1] - matrix[0, 1] * matrix[1, 0]
-            if abs(det) > 1e-9:
-                candidates.append(np.linalg.solve(matrix, np.array([limits[a], limits[b]])))
-    points = np.array(candidates)
-    violation = (points @ normals.T - limits[None, :]).max(axis=1)
+    return closest_feasible_rows(wanted[None, :], normals[None, :, :], limits[None, :])[0]
+
+
+# Candidates of all rows at once are (rows, candidates, faces) arrays: rows go in chunks of at
+# most this many elements (a fleet whose UAVs each have scores of binding faces).
+CANDIDATE_BUDGET = 2_000_000
+
+
+def closest_feasible_rows(
+    wanted: NDArray[np.float64], normals: NDArray[np.float64], limits: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``closest_feasible`` for many rows at once: ``wanted`` (R, 2), ``normals`` (R, K, 2),
+    ``limits`` (R, K); a face with normal (0, 0) and an infinite limit is padding.
+
+    The optimum of a 2-D quadratic programme is the wanted point, its projection on one face's
+    line, or two lines' crossing: every candidate of every row is made and checked in one pass."""
+    rows, k = limits.shape
+    out = np.empty((rows, 2))
+    per_row = (1 + k + k * (k - 1) // 2) * max(k, 1)
+    step = max(1, CANDIDATE_BUDGET // per_row)
+    for start in range(0, rows, step):
+        part = slice(start, min(rows, start + step))
+        out[part] = _closest_feasible_chunk(wanted[part], normals[part], limits[part])
+    return out
+
+
+def _closest_feasible_chunk(
+    wanted: NDArray[np.float64], normals: NDArray[np.float64], limits: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    k = limits.shape[1]
+    finite = np.isfinite(limits)
+    bound = np.where(finite, limits, 0.0)  # padding: a zero normal at zero is met by any v
+    excess = np.einsum("rkc,rc->rk", normals, wanted) - bound
+    projections = wanted[:, None, :] - excess[:, :, None] * normals  # (R, K, 2)
+    a, b = np.triu_indices(k, 1)
+    na, nb, la, lb = normals[:, a], normals[:, b], bound[:, a], bound[:, b]
+    det = na[..., 0] * nb[..., 1] - na[..., 1] * nb[..., 0]
+    solvable = np.abs(det) > 1e-9
+    safe = np.where(solvable, det, 1.0)
+    crossings = np.stack(
+        [(la * nb[..., 1] - lb * na[..., 1]) / safe, (na[..., 0] * lb - nb[..., 0] * la) / safe], axis=-1
+    )  # (R, P, 2): Cramer's rule on [na; nb] v = [la, lb]
+    points = np.concatenate([wanted[:, None, :], projections, crossings], axis=1)  # (R, C, 2)
+    violation = (np.einsum("rck,rfk->rcf", points, normals) - bound[:, None, :]).max(axis=2)
+    violation[:, 1 : 1 + k] = np.where(finite, violation[:, 1 : 1 + k], np.inf)
+    violation[:, 1 + k :] = np.where(solvable, violation[:, 1 + k :], np.inf)
+    distance = np.hypot(*(points - wanted[:, None, :]).transpose(2, 0, 1))
     feasible = violation <= FEASIBLE_TOL
-    if feasible.any():
-        distance = np.hypot(*(points[feasible] - wanted).T)
-        return points[feasible][int(np.argmin(distance))]
-    return points[int(np.argmin(violation))]
+    pick = np.where(
+        feasible.any(axis=1),
+        np.argmin(np.where(feasible, distance, np.inf), axis=1),
+        np.argmin(violation, axis=1),
+    )
+    return points[np.arange(points.shape[0]), pick]
 
 
 def limit_to_buffered_cells(
@@ -179,19 +212,37 @@ def limit_to_buffered_cells(
     if not binding.any():
         return out
     i, normal, limit, wall = i[binding], normal[binding], limit[binding], wall[binding]
-    for row in np.unique(i):
-        faces = i == row
-        held = closest_feasible(out[row], normal[faces], limit[faces])
-        if wall[faces].any() and not wall[faces].all():
-            # Where the walls and the other UAVs cannot all be kept, the other UAVs are: a fence
-            # has its margin, a UAV none.
-            apart = faces & ~wall
-            if np.any(normal[apart] @ held > limit[apart] + FEASIBLE_TOL):
-                held = closest_feasible(out[row], normal[apart], limit[apart])
-        speed = float(np.hypot(held[0], held[1]))
-        # Never faster than the UAV may fly: where the limits cannot all be met, this is the best
-        # it can do, in their direction.
-        out[row] = held * min(1.0, float(max_speed[row]) / speed) if speed > 0.0 else held
+    order = np.argsort(i, kind="stable")
+    i, normal, limit, wall = i[order], normal[order], limit[order], wall[order]
+    rows, first, count = np.unique(i, return_index=True, return_counts=True)
+    slot = np.arange(i.size) - np.repeat(first, count)  # each face's place among its row's
+    which = np.repeat(np.arange(rows.size), count)
+    k = int(count.max())
+    normals = np.zeros((rows.size, k, 2))
+    limits = np.full((rows.size, k), np.inf)
+    normals[which, slot] = normal
+    limits[which, slot] = limit
+    held = closest_feasible_rows(out[rows], normals, limits)
+    walled = np.zeros((rows.size, k), dtype=bool)
+    walled[which, slot] = wall
+    mixed = walled.any(axis=1) & (np.isfinite(limits) & ~walled).any(axis=1)
+    if mixed.any():
+        # Where the walls and the other UAVs cannot all be kept, the other UAVs are: a fence
+        # has its margin, a UAV none.
+        apart = np.isfinite(limits) & ~walled
+        broken = (np.einsum("rkc,rc->rk", normals, held) > np.where(apart, limits, np.inf) + FEASIBLE_TOL).any(axis=1)
+        redo = mixed & broken
+        if redo.any():
+            held[redo] = closest_feasible_rows(
+                out[rows[redo]],
+                np.where(apart[redo, :, None], normals[redo], 0.0),
+                np.where(apart[redo], limits[redo], np.inf),
+            )
+    # Never faster than the UAV may fly: where the limits cannot all be met, this is the best it
+    # can do, in their direction.
+    speed = np.hypot(held[:, 0], held[:, 1])
+    scale = np.minimum(1.0, max_speed[rows] / np.where(speed > 0.0, speed, 1.0))
+    out[rows] = held * scale[:, None]
     return out
 
 
