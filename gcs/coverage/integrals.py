@@ -30,8 +30,10 @@ number, so that far, light cells keep their relative accuracy instead of cancell
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erfc
@@ -44,8 +46,8 @@ NODES = 10
 NEAR_RADIUS = 2.0
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(NODES)
-_SQRT2 = np.sqrt(2.0)
-_INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -89,70 +91,6 @@ def edge_geometry(
     return d, h, ta, ta + length
 
 
-def _mass_terms(h: NDArray[np.float64], ta: NDArray[np.float64], tb: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Per edge, the radial-flux form's pieces (module docstring): (E, 3) columns [the smooth
-    integral, the angle subtended by its far pieces, how many of its pieces are near]."""
-    length = tb - ta
-    pieces = np.ceil(length * (1.0 / PIECE_LENGTH)).astype(np.intp)
-    np.maximum(pieces, 1, out=pieces)
-    split = pieces.size != int(pieces.sum())
-    if not split:  # every edge is one piece (small cells): no bookkeeping
-        t0, step, hp = ta, length, h
-    else:
-        edge_of_piece = np.repeat(np.arange(h.size), pieces)
-        first = np.cumsum(pieces) - pieces
-        k = np.arange(edge_of_piece.size) - first[edge_of_piece]
-        step = (length / pieces)[edge_of_piece]
-        t0 = ta[edge_of_piece] + k * step
-        hp = h[edge_of_piece]
-    t1 = t0 + step
-    # A piece is near when it passes within NEAR_RADIUS of the mean: then the smooth form.
-    closest = np.minimum(np.maximum(0.0, t0), t1)
-    near = hp * hp + closest * closest < NEAR_RADIUS * NEAR_RADIUS
-
-    half = 0.5 * step
-    t = (t0 + half)[:, None] + half[:, None] * _GL_X
-    r2 = hp[:, None] ** 2 + t * t + 1e-300  # + tiny: a node exactly on the mean gives the limit 1/2
-    half_r2 = -0.5 * r2
-    integrand = np.where(near[:, None], -np.expm1(half_r2), -np.exp(half_r2)) / r2
-    piece_integral = (integrand @ _GL_W) * half * hp * (0.5 / np.pi)
-
-    # The constant part of far pieces, done exactly: int h dt / (h^2 + t^2) = atan(t / h), the
-    # angle the piece subtends at the mean (a far piece never contains the mean, so no branch
-    # cut is crossed). arctan2 keeps h = 0 (a far piece on a line through the mean) at 0.
-    angle = np.arctan2(step * hp, hp * hp + t0 * t1) * ~near  # = atan(t1/h) - atan(t0/h)
-    terms = np.stack([piece_integral, angle, near], axis=1)
-    return np.add.reduceat(terms, first, axis=0) if split else terms
-
-
-def _cell_mass(integral: NDArray[np.float64], angle: NDArray[np.float64], near: NDArray[np.float64]):
-    """A cell's mass from its edges' sums: with no near piece, the winding number is exact."""
-    winding = angle * (0.5 / np.pi)
-    return integral + np.where(near > 0, winding, np.rint(winding))
-
-
-def cell_sums(owner: NDArray[np.intp], weights: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """Per-cell sums of each column of weights (E, k): an (n, k) array."""
-    if n * owner.size <= 100_000:  # small: one matrix product beats k scatter-adds
-        return (np.arange(n)[:, None] == owner[None, :]).astype(float) @ weights
-    return np.stack([np.bincount(owner, weights=weights[:, c], minlength=n) for c in range(weights.shape[1])], axis=1)
-
-
-def two_sided_sums(
-    owner: NDArray[np.intp], right: NDArray[np.intp] | None, weights: NDArray[np.float64], n: int, unsigned: int = -1
-) -> NDArray[np.float64]:
-    """Per-cell sums of the edges' weights (E, k): added to the cell on each edge's left
-    (``owner``) and subtracted from the one on its right (``right``, -1 for none), for which the
-    edge runs the other way. Column ``unsigned`` (a count) is added to both."""
-    if right is None:
-        return cell_sums(owner, weights, n)
-    two = right >= 0
-    flipped = -weights[two]
-    if unsigned >= 0:
-        flipped[:, unsigned] = weights[two, unsigned]
-    return cell_sums(np.concatenate([owner, right[two]]), np.concatenate([weights, flipped]), n)
-
-
 def standard_moments(
     a: NDArray[np.float64],
     b: NDArray[np.float64],
@@ -167,28 +105,87 @@ def standard_moments(
     (-1 if none): it gets the edge's integrals with the opposite sign, so each shared edge is
     integrated once. Cells with no edges get zeros.
     """
-    keep = np.any(a != b, axis=1)
-    if not keep.all():
-        a, b, owner = a[keep], b[keep], owner[keep]
-        if right is not None:
-            right = right[keep]
-    if a.shape[0] == 0:
-        return StandardMoments(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3)))
-    d, h, ta, tb = edge_geometry(a, b)
-    mass_terms = _mass_terms(h, ta, tb)
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    owner = np.ascontiguousarray(owner, dtype=np.int64)
+    right = np.full(owner.size, -1, dtype=np.int64) if right is None else np.ascontiguousarray(right, dtype=np.int64)
+    mass, first, second = _moments_kernel(a, b, owner, right, n)
+    return StandardMoments(mass, first, second)
 
-    gh = normal_pdf(h)
-    line = gh * normal_cdf_difference(ta, tb)  # int_edge g(u) g(v) dt
-    line_t = gh * (normal_pdf(ta) - normal_pdf(tb))  # int_edge t g(u) g(v) dt
-    foot = a - ta[:, None] * d
-    line_uv = foot * line[:, None] + d * line_t[:, None]  # int_edge (u, v) g g dt
-    dx, dy = d[:, 0], d[:, 1]
-    # Green's theorem (module docstring): int u = oint -g g dv, int v = oint g g du,
-    # int u^2 = m + oint -u g g dv, int u v = oint -v g g dv, int v^2 = m + oint v g g du.
-    terms = np.column_stack(
-        [-dy * line, dx * line, -dy * line_uv[:, 0], -dy * line_uv[:, 1], dx * line_uv[:, 1], mass_terms]
-    )
-    sums = two_sided_sums(owner, right, terms, n, unsigned=7)  # one scatter for every moment
-    mass = _cell_mass(sums[:, 5], sums[:, 6], sums[:, 7])
-    second = sums[:, 2:5] + mass[:, None] * np.array([1.0, 0.0, 1.0])
-    return StandardMoments(mass, sums[:, :2], second)
+
+@numba.njit(cache=True, error_model="numpy")
+def _cdf_difference(a: float, b: float) -> float:
+    """Phi(b) - Phi(a) for a <= b without cancellation: normal_cdf_difference for one edge."""
+    if a + b < 0.0:
+        a, b = -b, -a
+    return 0.5 * (math.erfc(a / _SQRT2) - math.erfc(b / _SQRT2))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _moments_kernel(a, b, owner, right, n):
+    """standard_moments' arithmetic, one edge at a time (the module docstring's formulas), compiled:
+    at the paper's n = 8 a cell's edges are a few dozen, where numpy's per-call cost dominates."""
+    sums = np.zeros((n, 8))  # per cell: int u, int v, u^2, uv, v^2 line terms; smooth mass, far angle, near pieces
+    terms = np.zeros(8)
+    for e in range(a.shape[0]):
+        ax, ay, bx, by = a[e, 0], a[e, 1], b[e, 0], b[e, 1]
+        if ax == bx and ay == by:
+            continue
+        length = math.hypot(bx - ax, by - ay)
+        dx, dy = (bx - ax) / length, (by - ay) / length
+        h = ax * dy - ay * dx
+        ta = ax * dx + ay * dy
+        tb = ta + length
+        # The mass: the radial-flux form on Gauss-Legendre pieces, far pieces' constant part exact.
+        pieces = max(1, math.ceil(length / PIECE_LENGTH))
+        step = length / pieces
+        half = 0.5 * step
+        smooth = angle = near_count = 0.0
+        for k in range(pieces):
+            t0 = ta + k * step
+            t1 = t0 + step
+            closest = min(max(0.0, t0), t1)
+            near = h * h + closest * closest < NEAR_RADIUS * NEAR_RADIUS
+            piece = 0.0
+            for node in range(NODES):
+                t = t0 + half + half * _GL_X[node]
+                r2 = h * h + t * t + 1e-300  # + tiny: a node exactly on the mean gives the limit 1/2
+                value = -math.expm1(-0.5 * r2) if near else -math.exp(-0.5 * r2)
+                piece += _GL_W[node] * value / r2
+            smooth += piece * half * h * (0.5 / math.pi)
+            if near:
+                near_count += 1.0
+            else:
+                angle += math.atan2(step * h, h * h + t0 * t1)  # = atan(t1/h) - atan(t0/h)
+        gh = math.exp(-0.5 * h * h) * _INV_SQRT_2PI
+        line = gh * _cdf_difference(ta, tb)  # int_edge g(u) g(v) dt
+        line_t = gh * (math.exp(-0.5 * ta * ta) - math.exp(-0.5 * tb * tb)) * _INV_SQRT_2PI  # int t g g dt
+        fx, fy = ax - ta * dx, ay - ta * dy  # the foot of the perpendicular from the mean
+        line_u, line_v = fx * line + dx * line_t, fy * line + dy * line_t
+        # Green's theorem: int u = oint -g g dv, int v = oint g g du, int u^2 = m + oint -u g g dv,
+        # int u v = oint -v g g dv, int v^2 = m + oint v g g du.
+        terms[0], terms[1], terms[2], terms[3], terms[4] = (
+            -dy * line,
+            dx * line,
+            -dy * line_u,
+            -dy * line_v,
+            dx * line_v,
+        )
+        terms[5], terms[6], terms[7] = smooth, angle, near_count
+        i, j = owner[e], right[e]
+        for c in range(8):
+            sums[i, c] += terms[c]
+        if j >= 0:  # the cell on the right: the edge runs the other way (its near count adds)
+            for c in range(7):
+                sums[j, c] -= terms[c]
+            sums[j, 7] += terms[7]
+    mass = np.empty(n)
+    first = np.empty((n, 2))
+    second = np.empty((n, 3))
+    for i in range(n):
+        winding = sums[i, 6] * (0.5 / math.pi)
+        # With no near piece the cell's far angles add up to an exact winding number.
+        mass[i] = sums[i, 5] + (winding if sums[i, 7] > 0 else np.rint(winding))
+        first[i, 0], first[i, 1] = sums[i, 0], sums[i, 1]
+        second[i, 0], second[i, 1], second[i, 2] = sums[i, 2] + mass[i], sums[i, 3], sums[i, 4] + mass[i]
+    return mass, first, second

@@ -11,7 +11,8 @@ that boundary is made of two kinds of segments:
 Both are found with arrays over all sites at once. A Voronoi edge of the pair (i, j) is the part
 of their bisector x = q + s w where i (and j) is nearer than every other candidate site k: each
 k bounds s on one side, so the edge is an interval [s_lo, s_hi] found by a max and a min. Small
-fleets test every pair against every site. Large ones take the edges straight from qhull's
+fleets test every pair against every site, in one compiled pass (numba: at the paper's n = 8
+the same steps as arrays cost ~100 numpy calls' fixed overhead, 6x the compiled pass). Large ones take the edges straight from qhull's
 Delaunay triangulation: the Voronoi edge of a Delaunay edge runs between the circumcentres of
 its two triangles (from the one circumcentre outwards, on the hull); points qhull cannot
 triangulate cleanly (collinear, or merged) go the general way, pairs and candidates from their
@@ -24,16 +25,17 @@ integrals add up.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from functools import lru_cache
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError, cKDTree
 from shapely.geometry.base import BaseGeometry
 
-# Up to this many sites, every pair of sites is a candidate edge (no triangulation needed).
+# Up to this many sites, every pair of sites is a candidate edge (no triangulation needed), compiled.
 ALL_PAIRS_MAX = 24
 
 
@@ -77,8 +79,6 @@ def _candidate_pairs(
     i or j themselves (padding included), which bound nothing.
     """
     n = sites.shape[0]
-    if n <= ALL_PAIRS_MAX:
-        return _all_pairs(n)
     try:
         tri = Delaunay(sites)
         indptr, indices = tri.vertex_neighbor_vertices
@@ -96,16 +96,6 @@ def _candidate_pairs(
         i, j = i[keep], j[keep]
         k = np.concatenate([neighbours[i], neighbours[j]], axis=1)
     return i, j, k, (k == i[:, None]) | (k == j[:, None])
-
-
-@lru_cache(maxsize=ALL_PAIRS_MAX + 1)
-def _all_pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
-    i, j = np.triu_indices(n, 1)
-    k = np.tile(np.arange(n), (i.size, 1))
-    own = (k == i[:, None]) | (k == j[:, None])
-    for arr in (i, j, k, own):
-        arr.setflags(write=False)
-    return i, j, k, own
 
 
 def _collinear_pairs(sites: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
@@ -129,10 +119,7 @@ def _bisector_intervals(
     q = 0.5 * (pi + pj)
     w = (pj - pi)[:, ::-1] * np.array([-1.0, 1.0])  # p_j - p_i turned by +90 degrees
     w /= np.hypot(w[:, 0], w[:, 1])[:, None]
-    if k.shape[1] == sites.shape[0] and k.shape[1] <= ALL_PAIRS_MAX:  # every site a candidate: no gather
-        kx, ky = sites[None, :, 0], sites[None, :, 1]
-    else:
-        kx, ky = sites[k, 0], sites[k, 1]  # (P, K)
+    kx, ky = sites[k, 0], sites[k, 1]  # (P, K)
     to_ix, to_iy = kx - pi[:, 0, None], ky - pi[:, 1, None]
     # |x - p_i|^2 <= |x - p_k|^2 on x = q + s w  <=>  alpha s <= beta, with:
     alpha = 2.0 * (to_ix * w[:, 0, None] + to_iy * w[:, 1, None])
@@ -274,13 +261,16 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
     local = sites - origin
     ra = ra - origin
     re = rb - origin - ra
+    if n <= ALL_PAIRS_MAX:  # small fleets: one compiled pass
+        pa, pb, owner, va, vb, v_left, v_right = _small_tessellation(local, ra, re)
+        return _assembled(sites, origin, pa, pb, owner, va, vb, v_left, v_right)
     va = vb = np.zeros((0, 2))
     v_left = v_right = np.zeros(0, dtype=np.intp)
     crossings = None
 
     if n >= 2:
-        edges = _delaunay_edges(local) if n > ALL_PAIRS_MAX else None
-        if edges is None:  # small fleets, or points qhull cannot triangulate as they are
+        edges = _delaunay_edges(local)
+        if edges is None:  # points qhull cannot triangulate as they are
             i, j, k, own = _candidate_pairs(local)
             q, w, s_lo, s_hi = _bisector_intervals(local, i, j, k, own)
         else:
@@ -327,11 +317,161 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
     else:
         pa, pb = ra, ra + re
     owner = nearest_site(local, 0.5 * (pa + pb))
+    return _assembled(sites, origin, pa, pb, owner, va, vb, v_left, v_right)
 
+
+def _assembled(
+    sites: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    pa: NDArray[np.float64],
+    pb: NDArray[np.float64],
+    owner: NDArray[np.intp],
+    va: NDArray[np.float64],
+    vb: NDArray[np.float64],
+    v_left: NDArray[np.intp],
+    v_right: NDArray[np.intp],
+) -> Tessellation:
+    """The Tessellation of region pieces pa -> pb (owned by ``owner``) and Voronoi edges va -> vb
+    (``v_left`` on their left), all relative to ``origin``: each Voronoi edge bounds both its cells."""
     edge_a = np.concatenate([pa, va, vb]) + origin
     edge_b = np.concatenate([pb, vb, va]) + origin
     edge_owner = np.concatenate([owner, v_left, v_right])
     return Tessellation(sites, edge_a, edge_b, edge_owner, va + origin, vb + origin, v_left, v_right, pa.shape[0])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _small_tessellation(sites, ra, re):
+    """_tessellate's every-pair path, compiled (small fleets: numpy's per-call cost would dominate).
+
+    Same steps as the arrays' path: each pair's bisector interval [s_lo, s_hi] bounded by every
+    other site, cut where it crosses the region's edges, pieces kept whose midpoint is inside
+    (even-odd rule over every ring's edges); then the region's edges cut at those crossings, each
+    piece owned by its nearest site. Returns (pa, pb, owner, va, vb, left, right)."""
+    n, r_count = sites.shape[0], ra.shape[0]
+    pairs = n * (n - 1) // 2
+    pi_ = np.empty(pairs, np.int64)
+    pj_ = np.empty(pairs, np.int64)
+    q = np.empty((pairs, 2))
+    w = np.empty((pairs, 2))
+    lo = np.empty(pairs)
+    hi = np.empty(pairs)
+    radius = 0.0
+    for r in range(r_count):
+        radius = max(radius, ra[r, 0] ** 2 + ra[r, 1] ** 2)
+    radius = math.sqrt(radius) + 1.0
+    p = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            xi, yi, xj, yj = sites[i, 0], sites[i, 1], sites[j, 0], sites[j, 1]
+            qx, qy = 0.5 * (xi + xj), 0.5 * (yi + yj)
+            wx, wy = -(yj - yi), xj - xi  # p_j - p_i turned by +90 degrees
+            norm = math.hypot(wx, wy)
+            wx, wy = wx / norm, wy / norm
+            s_lo, s_hi = -np.inf, np.inf
+            for k in range(n):
+                if k in (i, j):
+                    continue
+                tox, toy = sites[k, 0] - xi, sites[k, 1] - yi
+                # |x - p_i|^2 <= |x - p_k|^2 on x = q + s w  <=>  alpha s <= beta
+                alpha = 2.0 * (tox * wx + toy * wy)
+                beta = tox * (sites[k, 0] - xj) + toy * (sites[k, 1] - yj)
+                if alpha > 0.0:
+                    s_hi = min(s_hi, beta / alpha)
+                elif alpha < 0.0:
+                    s_lo = max(s_lo, beta / alpha)
+                elif beta < 0.0:  # a site between i and j on their line leaves them no edge
+                    s_hi = -np.inf
+            reach = math.hypot(qx, qy) + radius  # beyond it the bisector is outside the region
+            pi_[p], pj_[p], q[p, 0], q[p, 1], w[p, 0], w[p, 1] = i, j, qx, qy, wx, wy
+            lo[p], hi[p] = max(s_lo, -reach), min(s_hi, reach)
+            p += 1
+    # Crossings of each live bisector interval with each region edge, q + s w = a + tau e.
+    count = np.zeros(pairs, np.int64)
+    cross_s = np.empty(pairs * r_count)
+    cross_r = np.empty(pairs * r_count, np.int64)
+    cross_tau = np.empty(pairs * r_count)
+    c = 0
+    start = np.zeros(pairs + 1, np.int64)
+    for p in range(pairs):
+        start[p] = c
+        if not lo[p] < hi[p]:
+            continue
+        qx, qy, wx, wy = q[p, 0], q[p, 1], w[p, 0], w[p, 1]
+        for r in range(r_count):
+            denom = wx * re[r, 1] - wy * re[r, 0]
+            rx, ry = ra[r, 0] - qx, ra[r, 1] - qy
+            s = (rx * re[r, 1] - ry * re[r, 0]) / denom
+            tau = (rx * wy - ry * wx) / denom
+            if tau >= 0.0 and tau < 1.0 and s > lo[p] and s < hi[p]:
+                cross_s[c], cross_r[c], cross_tau[c] = s, r, tau
+                c += 1
+        count[p] = c - start[p]
+    start[pairs] = c
+    # Voronoi pieces: each interval cut at its crossings, kept where the midpoint is inside.
+    va = np.empty((c + pairs, 2))
+    vb = np.empty((c + pairs, 2))
+    left = np.empty(c + pairs, np.int64)
+    right = np.empty(c + pairs, np.int64)
+    v = 0
+    for p in range(pairs):
+        if not lo[p] < hi[p]:
+            continue
+        cuts = np.sort(cross_s[start[p] : start[p + 1]])
+        prev = lo[p]
+        for k in range(cuts.size + 1):
+            nxt = cuts[k] if k < cuts.size else hi[p]
+            if nxt > prev:
+                mx = q[p, 0] + 0.5 * (prev + nxt) * w[p, 0]
+                my = q[p, 1] + 0.5 * (prev + nxt) * w[p, 1]
+                if _inside(mx, my, ra, re):
+                    va[v, 0], va[v, 1] = q[p, 0] + prev * w[p, 0], q[p, 1] + prev * w[p, 1]
+                    vb[v, 0], vb[v, 1] = q[p, 0] + nxt * w[p, 0], q[p, 1] + nxt * w[p, 1]
+                    left[v], right[v] = pi_[p], pj_[p]
+                    v += 1
+            prev = nxt
+    # Region edges: cut at the crossings on them; each piece belongs to its nearest site.
+    by_edge = np.argsort(cross_r[:c], kind="mergesort")
+    pa = np.empty((c + r_count, 2))
+    pb = np.empty((c + r_count, 2))
+    owner = np.empty(c + r_count, np.int64)
+    e = 0
+    k = 0
+    for r in range(r_count):
+        first = k
+        while k < c and cross_r[by_edge[k]] == r:
+            k += 1
+        taus = np.sort(cross_tau[by_edge[first:k]])
+        prev = 0.0
+        for m in range(taus.size + 1):
+            nxt = taus[m] if m < taus.size else 1.0
+            if nxt > prev:
+                pa[e, 0], pa[e, 1] = ra[r, 0] + prev * re[r, 0], ra[r, 1] + prev * re[r, 1]
+                pb[e, 0], pb[e, 1] = ra[r, 0] + nxt * re[r, 0], ra[r, 1] + nxt * re[r, 1]
+                mx, my = 0.5 * (pa[e, 0] + pb[e, 0]), 0.5 * (pa[e, 1] + pb[e, 1])
+                best, nearest = np.inf, 0
+                for s in range(n):
+                    gap = (mx - sites[s, 0]) ** 2 + (my - sites[s, 1]) ** 2
+                    if gap < best:
+                        best, nearest = gap, s
+                owner[e] = nearest
+                e += 1
+            prev = nxt
+    return pa[:e], pb[:e], owner[:e], va[:v], vb[:v], left[:v], right[:v]
+
+
+@numba.njit(cache=True)
+def _inside(x, y, ra, re):
+    """Strictly inside the rings (even-odd rule over all their edges): on an edge is outside."""
+    inside = False
+    for r in range(ra.shape[0]):
+        x0, y0 = ra[r, 0], ra[r, 1]
+        x1, y1 = x0 + re[r, 0], y0 + re[r, 1]
+        cross = (x - x0) * re[r, 1] - (y - y0) * re[r, 0]
+        if cross == 0.0 and min(x0, x1) <= x <= max(x0, x1) and min(y0, y1) <= y <= max(y0, y1):
+            return False
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * re[r, 0] / re[r, 1]:
+            inside = not inside
+    return inside
 
 
 def nearest_site(sites: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.intp]:
