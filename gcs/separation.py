@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -91,60 +92,84 @@ def closest_feasible(
 ) -> NDArray[np.float64]:
     """argmin |v - wanted| subject to normals[k] . v <= limits[k] (2-D). If no v meets them all
     (faces closing in from both sides), the one that breaks the worst of them least."""
-    return closest_feasible_rows(wanted[None, :], normals[None, :, :], limits[None, :])[0]
+    normals = np.ascontiguousarray(normals, dtype=np.float64).reshape(-1, 2)
+    limits = np.ascontiguousarray(limits, dtype=np.float64).reshape(-1)
+    x, y = _closest_feasible(float(wanted[0]), float(wanted[1]), normals, limits, np.ones(limits.size, np.bool_))
+    return np.array([x, y])
 
 
-# Candidates of all rows at once are (rows, candidates, faces) arrays: rows go in chunks of at
-# most this many elements (a fleet whose UAVs each have scores of binding faces).
-CANDIDATE_BUDGET = 2_000_000
+@numba.njit(cache=True)
+def _violation(x, y, normals, limits, use):
+    worst = -np.inf
+    for f in range(limits.size):
+        if use[f]:
+            worst = max(worst, normals[f, 0] * x + normals[f, 1] * y - limits[f])
+    return worst
 
 
-def closest_feasible_rows(
-    wanted: NDArray[np.float64], normals: NDArray[np.float64], limits: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """``closest_feasible`` for many rows at once: ``wanted`` (R, 2), ``normals`` (R, K, 2),
-    ``limits`` (R, K); a face with normal (0, 0) and an infinite limit is padding.
+@numba.njit(cache=True)
+def _closest_feasible(wx, wy, normals, limits, use):
+    """closest_feasible over the faces ``use`` marks. The optimum of a 2-D quadratic programme is
+    the wanted point, its projection on one face's line, or two lines' crossing: each candidate is
+    checked against every face, the nearest feasible one kept (else the least violating)."""
+    best_x, best_y, best_d = wx, wy, np.inf
+    least_x, least_y, least_v = wx, wy, np.inf
+    k = limits.size
+    for c in range(-1, k + k * k):  # -1: wanted; 0..k-1: projections; then the pairs (a < b)
+        if c < 0:
+            x, y = wx, wy
+        elif c < k:
+            if not use[c]:
+                continue
+            excess = normals[c, 0] * wx + normals[c, 1] * wy - limits[c]
+            x, y = wx - excess * normals[c, 0], wy - excess * normals[c, 1]
+        else:
+            a, b = divmod(c - k, k)
+            if b <= a or not (use[a] and use[b]):
+                continue
+            det = normals[a, 0] * normals[b, 1] - normals[a, 1] * normals[b, 0]
+            if abs(det) <= 1e-9:
+                continue
+            # Cramer's rule on [n_a; n_b] v = [l_a, l_b].
+            x = (limits[a] * normals[b, 1] - limits[b] * normals[a, 1]) / det
+            y = (normals[a, 0] * limits[b] - normals[b, 0] * limits[a]) / det
+        violation = _violation(x, y, normals, limits, use)
+        if violation <= FEASIBLE_TOL:
+            d = math.hypot(x - wx, y - wy)
+            if d < best_d:
+                best_x, best_y, best_d = x, y, d
+                if c < 0:
+                    break  # the wanted command itself meets every limit
+        elif violation < least_v:
+            least_x, least_y, least_v = x, y, violation
+    if best_d < np.inf:
+        return best_x, best_y
+    return least_x, least_y
 
-    The optimum of a 2-D quadratic programme is the wanted point, its projection on one face's
-    line, or two lines' crossing: every candidate of every row is made and checked in one pass."""
-    rows, k = limits.shape
-    out = np.empty((rows, 2))
-    per_row = (1 + k + k * (k - 1) // 2) * max(k, 1)
-    step = max(1, CANDIDATE_BUDGET // per_row)
-    for start in range(0, rows, step):
-        part = slice(start, min(rows, start + step))
-        out[part] = _closest_feasible_chunk(wanted[part], normals[part], limits[part])
-    return out
 
-
-def _closest_feasible_chunk(
-    wanted: NDArray[np.float64], normals: NDArray[np.float64], limits: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    k = limits.shape[1]
-    finite = np.isfinite(limits)
-    bound = np.where(finite, limits, 0.0)  # padding: a zero normal at zero is met by any v
-    excess = np.einsum("rkc,rc->rk", normals, wanted) - bound
-    projections = wanted[:, None, :] - excess[:, :, None] * normals  # (R, K, 2)
-    a, b = np.triu_indices(k, 1)
-    na, nb, la, lb = normals[:, a], normals[:, b], bound[:, a], bound[:, b]
-    det = na[..., 0] * nb[..., 1] - na[..., 1] * nb[..., 0]
-    solvable = np.abs(det) > 1e-9
-    safe = np.where(solvable, det, 1.0)
-    crossings = np.stack(
-        [(la * nb[..., 1] - lb * na[..., 1]) / safe, (na[..., 0] * lb - nb[..., 0] * la) / safe], axis=-1
-    )  # (R, P, 2): Cramer's rule on [na; nb] v = [la, lb]
-    points = np.concatenate([wanted[:, None, :], projections, crossings], axis=1)  # (R, C, 2)
-    violation = (np.einsum("rck,rfk->rcf", points, normals) - bound[:, None, :]).max(axis=2)
-    violation[:, 1 : 1 + k] = np.where(finite, violation[:, 1 : 1 + k], np.inf)
-    violation[:, 1 + k :] = np.where(solvable, violation[:, 1 + k :], np.inf)
-    distance = np.hypot(*(points - wanted[:, None, :]).transpose(2, 0, 1))
-    feasible = violation <= FEASIBLE_TOL
-    pick = np.where(
-        feasible.any(axis=1),
-        np.argmin(np.where(feasible, distance, np.inf), axis=1),
-        np.argmin(violation, axis=1),
-    )
-    return points[np.arange(points.shape[0]), pick]
+@numba.njit(cache=True)
+def _held_commands(out, row_of, normal, limit, wall, max_speed):
+    """Each row's command held to its faces (``row_of`` sorted): the closest feasible command;
+    where walls and other UAVs cannot all be kept, the other UAVs are (a fence has its margin, a
+    UAV none); never faster than the UAV may fly (where the limits cannot all be met, this is the
+    best it can do, in their direction)."""
+    f = 0
+    while f < row_of.size:
+        r = row_of[f]
+        g = f
+        while g < row_of.size and row_of[g] == r:
+            g += 1
+        normals, limits, walls = normal[f:g], limit[f:g], wall[f:g]
+        every = np.ones(g - f, np.bool_)
+        x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, every)
+        if walls.any() and not walls.all():
+            apart = ~walls
+            if _violation(x, y, normals, limits, apart) > FEASIBLE_TOL:
+                x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, apart)
+        speed = math.hypot(x, y)
+        scale = min(1.0, max_speed[r] / speed) if speed > 0.0 else 1.0
+        out[r, 0], out[r, 1] = x * scale, y * scale
+        f = g
 
 
 def limit_to_buffered_cells(
@@ -213,36 +238,14 @@ def limit_to_buffered_cells(
         return out
     i, normal, limit, wall = i[binding], normal[binding], limit[binding], wall[binding]
     order = np.argsort(i, kind="stable")
-    i, normal, limit, wall = i[order], normal[order], limit[order], wall[order]
-    rows, first, count = np.unique(i, return_index=True, return_counts=True)
-    slot = np.arange(i.size) - np.repeat(first, count)  # each face's place among its row's
-    which = np.repeat(np.arange(rows.size), count)
-    k = int(count.max())
-    normals = np.zeros((rows.size, k, 2))
-    limits = np.full((rows.size, k), np.inf)
-    normals[which, slot] = normal
-    limits[which, slot] = limit
-    held = closest_feasible_rows(out[rows], normals, limits)
-    walled = np.zeros((rows.size, k), dtype=bool)
-    walled[which, slot] = wall
-    mixed = walled.any(axis=1) & (np.isfinite(limits) & ~walled).any(axis=1)
-    if mixed.any():
-        # Where the walls and the other UAVs cannot all be kept, the other UAVs are: a fence
-        # has its margin, a UAV none.
-        apart = np.isfinite(limits) & ~walled
-        broken = (np.einsum("rkc,rc->rk", normals, held) > np.where(apart, limits, np.inf) + FEASIBLE_TOL).any(axis=1)
-        redo = mixed & broken
-        if redo.any():
-            held[redo] = closest_feasible_rows(
-                out[rows[redo]],
-                np.where(apart[redo, :, None], normals[redo], 0.0),
-                np.where(apart[redo], limits[redo], np.inf),
-            )
-    # Never faster than the UAV may fly: where the limits cannot all be met, this is the best it
-    # can do, in their direction.
-    speed = np.hypot(held[:, 0], held[:, 1])
-    scale = np.minimum(1.0, max_speed[rows] / np.where(speed > 0.0, speed, 1.0))
-    out[rows] = held * scale[:, None]
+    _held_commands(
+        out,
+        np.ascontiguousarray(i[order], dtype=np.int64),
+        np.ascontiguousarray(normal[order]),
+        np.ascontiguousarray(limit[order]),
+        np.ascontiguousarray(wall[order]),
+        np.ascontiguousarray(max_speed, dtype=np.float64),
+    )
     return out
 
 

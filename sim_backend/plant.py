@@ -9,9 +9,9 @@ Positions are in the shared ENU frame (x east, y north, z up, metres). Rows with
 profile move exactly as eq. (1) says, p' = u + xi, all at once with numpy. The others go
 through their profile's velocity loop (shaper, position reference, PI, tilt limit, tilt lag,
 drag; see ``sim_backend.profiles``), integrated at ``physics_hz``, one row after the other in
-plain complex arithmetic (x + iy): for the few to few hundred vehicles a mock hosts that is
-several times faster than numpy, whose per-call cost dominates arrays of eight (measured:
-docs/performance.md). The wind xi is added to the ground velocity on top of the vehicle's own:
+complex arithmetic (x + iy), compiled with numba (``_profile_steps``): for the few to few hundred
+vehicles a mock hosts that is many times faster than numpy, whose per-call cost dominates arrays
+of eight, and than the same loop in Python (measured: docs/performance.md). The wind xi is added to the ground velocity on top of the vehicle's own:
 it is what the autopilot's loops do not see and so do not reject.
 """
 
@@ -22,6 +22,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -47,49 +48,35 @@ _GROUND, _VELOCITY, _HOLD, _CLIMB, _DESCEND, _CRUISE = (int(law) for law in Law)
 
 
 class _Loop:
-    """One row's profile numbers, as plain floats, and its velocity loop's state (complex x + iy)."""
+    """One row's profile numbers, as plain floats (its velocity loop's state is in the plant's arrays)."""
 
     __slots__ = (
         "_numbers",
         "_numbers_h",
         "accel",
         "accel_z",
-        "ad",
         "climb",
         "delay",
         "descent",
         "drag",
         "gain",
-        "ground_s",
-        "integral",
         "jerk",
         "land_alt",
         "land_brake_delay",
-        "land_elapsed",
         "land_lean",
         "land_speed",
         "land_spool",
         "land_trigger",
-        "land_v0",
-        "last_pos_err",
-        "last_v_err",
         "lean",
-        "limit",
         "max_speed",
-        "on_ground_s",
-        "p_own",
-        "p_ref",
         "pos_p",
         "shaped",
         "tau",
-        "thrust",
-        "v",
-        "vd",
         "vel_i",
         "vel_p",
     )
 
-    def __init__(self, p: VehicleProfile, xy: complex) -> None:
+    def __init__(self, p: VehicleProfile) -> None:
         self.delay, self.shaped = p.delay_s, p.shaped
         self.accel, self.jerk = p.accel_max, p.jerk_max
         self.gain = p.jerk_max / p.accel_max if p.shaped else 0.0
@@ -99,9 +86,7 @@ class _Loop:
         self.land_speed, self.land_alt = p.land_speed, p.land_alt_low
         self.land_lean, self.land_trigger = p.land_lean_accel, p.land_trigger_s
         self.land_brake_delay, self.land_spool = p.land_brake_delay_s, p.land_spool_s
-        self.land_v0, self.land_elapsed = 0j, 0.0  # LAND: the velocity it came in with, time since
         self._numbers_h, self._numbers = -1.0, ()
-        self.reset(xy)
 
     def numbers(self, h: float) -> tuple:
         """The numbers the per-row loop reads, for steps of h (cached: h rarely changes)."""
@@ -113,22 +98,21 @@ class _Loop:
                 self.shaped, self.accel, self.jerk, self.gain, self.max_speed, linear, self.pos_p, pos_linear,
                 self.vel_p, self.vel_i * h, self.lean, self.drag, alpha, self.jerk * h, self.max_speed < math.inf,
                 self.climb, self.descent, self.land_speed, self.land_alt, self.land_lean, self.land_trigger - 1e-9,
-                self.land_spool, self.accel_z * h,
+                self.land_spool, self.accel_z * h, self.land_brake_delay,
             )  # fmt: skip
             self._numbers_h = h
         return self._numbers
 
-    def reset(self, xy: complex) -> None:
-        """At rest at xy: the shaper's velocity and acceleration (vd, ad), the position reference
-        (p_ref, integrating vd), where the autopilot thinks it is (p_own: the wind's drift unseen),
-        the PI's integral, the tilt's horizontal acceleration (thrust), the own velocity v."""
-        self.vd = self.ad = self.integral = self.thrust = self.v = 0j
-        self.p_ref = self.p_own = xy
-        # Anti-windup, as ArduPilot's: while the tilt limits the request, the reference and the
-        # integral do not advance along the limited direction (``limit``, a unit vector, or 0).
-        self.limit = self.last_pos_err = self.last_v_err = 0j
-        self.ground_s = 0.0  # seconds on the ground with the land detector's conditions met
-        self.on_ground_s = 0.0  # seconds on the ground (in LAND)
+
+# A row's velocity loop state (complex x + iy, VehiclePlant._state): the shaper's velocity and
+# acceleration (vd, ad), the position reference (p_ref, integrating vd), where the autopilot thinks
+# it is (p_own: the wind's drift unseen), the PI's integral, the tilt's horizontal acceleration
+# (thrust), the own velocity v; ArduPilot's anti-windup direction (``limit``: while the tilt limits
+# the request, the reference and the integral do not advance along it; a unit vector, or 0) and the
+# last position and velocity errors; LAND's entry velocity. And its clocks (VehiclePlant._clock):
+# seconds on the ground with the land detector's conditions met, on the ground in LAND, since LAND began.
+_VD, _AD, _P_REF, _P_OWN, _INTEGRAL, _THRUST, _V, _LIMIT, _LAST_POS, _LAST_V, _LAND_V0 = range(11)
+_GROUND_S, _ON_GROUND_S, _LAND_ELAPSED = range(3)
 
 
 class VehiclePlant:
@@ -162,7 +146,11 @@ class VehiclePlant:
         self.touched_down = np.zeros(n, dtype=bool)  # contact made during the last advance
         self.landed = np.zeros(n, dtype=bool)  # the land detector fired during the last advance
         self.lean_request = np.zeros(n)  # |acceleration| the position controller asks for, m/s^2
-        self._loops = [_Loop(p, complex(x, y)) for p, (x, y) in zip(self.profiles, self.position[:, :2], strict=True)]
+        self._loops = [_Loop(p) for p in self.profiles]
+        self._state = np.zeros((n, 11), dtype=np.complex128)
+        self._clock = np.zeros((n, 3))
+        self._state[:, _P_REF] = self._state[:, _P_OWN] = self.position[:, 0] + 1j * self.position[:, 1]
+        self._numbers_h, self._numbers = -1.0, np.zeros((n, 24))
         self._uncapped = bool(np.isinf(self._max_speed).all())
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
@@ -202,11 +190,10 @@ class VehiclePlant:
             self.clear_setpoint(i)
         if law in (Law.GROUND, Law.CRUISE) or before in (Law.GROUND, Law.CRUISE):
             self._reset_loop(i)
-        loop = self._loops[i]
         if law is not Law.DESCEND:
-            loop.ground_s = loop.on_ground_s = 0.0
+            self._clock[i, _GROUND_S] = self._clock[i, _ON_GROUND_S] = 0.0
         elif before != int(Law.DESCEND):  # LAND begins: it keeps its velocity for its brake delay
-            loop.land_v0, loop.land_elapsed = loop.v, 0.0
+            self._state[i, _LAND_V0], self._clock[i, _LAND_ELAPSED] = self._state[i, _V], 0.0
         if law not in (Law.HOLD, Law.CLIMB, Law.DESCEND):
             self._tracking[i] = False
 
@@ -222,11 +209,15 @@ class VehiclePlant:
         (A row in LAND on the ground moves with its ``surface_velocity`` instead, step by step.)"""
         d = np.broadcast_to(np.asarray(displacement, dtype=float), (len(rows), 2))
         self.position[rows, :2] += d
-        for i, (dx, dy) in zip(np.atleast_1d(rows).tolist(), d.tolist(), strict=True):
-            self._loops[i].p_own += complex(dx, dy)
+        self._state[rows, _P_OWN] += d[:, 0] + 1j * d[:, 1]
 
     def _reset_loop(self, i: int) -> None:
-        self._loops[i].reset(complex(self.position[i, 0], self.position[i, 1]))
+        # At rest where it is; LAND's entry velocity and clock are set when LAND begins.
+        land_v0 = self._state[i, _LAND_V0]
+        self._state[i] = 0j
+        self._state[i, _P_REF] = self._state[i, _P_OWN] = complex(self.position[i, 0], self.position[i, 1])
+        self._state[i, _LAND_V0] = land_v0
+        self._clock[i, _GROUND_S] = self._clock[i, _ON_GROUND_S] = 0.0
         self.velocity[i] = 0.0
         self.ground_velocity[i] = 0.0
         self.lean_request[i] = 0.0
@@ -330,194 +321,215 @@ class VehiclePlant:
         """The profiles' loops (sim_backend.profiles) for ``rows``, in steps of 1 / physics_hz."""
         steps = max(1, math.ceil(dt * self.physics_hz - 1e-9))
         h = dt / steps
-        wind = self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)])
-        idx = rows.tolist()
-        sel: slice | NDArray[np.intp] = slice(None) if len(idx) == self.n else rows  # all: no gathering
-        laws = self.law[sel].tolist()
-        positions = self.position[sel].tolist()
-        target_alt = self.target_altitude[sel].tolist()
-        if self._tracking[sel].any():
-            tracking = self._tracking[sel].tolist()
-            track_p, track_v = self._track_p[sel].tolist(), self._track_v[sel].tolist()
-        else:
-            tracking, track_p, track_v = [False] * len(idx), [0j] * len(idx), [0j] * len(idx)
-        on_ground = self.on_ground[sel].tolist()
-        vz_before = self.velocity[sel, 2].tolist()
-        setpoints = self.setpoint[sel].tolist()
-        surface = self.surface_velocity[sel]
-        surfaces = (surface[:, 0] + 1j * surface[:, 1]).tolist() if surface.any() else [0j] * len(idx)
-        velocity_law, climb_law, descend_law, hold_law = _VELOCITY, _CLIMB, _DESCEND, _HOLD
-        out_v, out_ground, leans, landed_rows, touched_rows = [], [], [], [], []
-        sqrt = math.sqrt
-        for k, i in enumerate(idx):
-            r = self._loops[i]
-            law = laws[k]
-            vd, ad, p_ref, p_own, integral, thrust, v = r.vd, r.ad, r.p_ref, r.p_own, r.integral, r.thrust, r.v
-            limit, last_pos_err, last_v_err = r.limit, r.last_pos_err, r.last_v_err
-            x, y, z = positions[k]
-            p = complex(x, y)
-            queue = self._pending.get(i)
-            sx, sy, sz = setpoints[k]
-            v_in, vz_in, sp = complex(sx, sy), sz, None
-            grounded_s, stuck, landed = r.ground_s, on_ground[k] and law == descend_law, False
-            tp, tv, tracked = track_p[k], track_v[k], tracking[k]
-            # The profile's numbers as locals, and what the loop needs of them per step of h.
-            (
-                shaped, accel, jerk, gain, max_speed, shaper_linear, pos_p, pos_linear, vel_p, i_step, lean,
-                drag, alpha, jerk_step, capped, climb, descent, land_speed, land_alt, land_lean, land_trigger,
-                spool, accel_z_step,
-            ) = r.numbers(h)  # fmt: skip
-            on_ground_s = r.on_ground_s
-            land_elapsed, land_v0, brake_delay = r.land_elapsed, r.land_v0, r.land_brake_delay
-            alt = target_alt[k]
-            request = 0j
-            vz = vz_before[k]
-            for s in range(steps):
-                if queue:  # a delayed setpoint falls due
+        wind = np.asarray(self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)]), dtype=np.complex128)
+        if self._numbers_h != h:
+            self._numbers = np.array([loop.numbers(h) for loop in self._loops], dtype=np.float64)
+            self._numbers_h = h
+        # The setpoint in effect at each step: delayed ones fall due at the step they are due.
+        held = self.setpoint[rows]
+        v_in = np.repeat((held[:, 0] + 1j * held[:, 1])[:, None], steps, axis=1)
+        vz_in = np.repeat(held[:, 2][:, None], steps, axis=1)
+        if self._pending:
+            for k, i in enumerate(rows.tolist()):
+                queue = self._pending.get(i)
+                if queue is None:
+                    continue
+                for s in range(steps):
                     t_s = now + s * h + 1e-9
                     while queue and queue[0][0] <= t_s:
                         sp = queue.popleft()[1]
-                        v_in, vz_in = complex(sp[0], sp[1]), float(sp[2])
-                if law == velocity_law:
-                    target = v_in
-                elif law == descend_law and land_elapsed < brake_delay:  # LAND brakes late
-                    target = land_v0
-                    land_elapsed += h
-                else:
-                    target = 0j
-                if capped and abs(target) > max_speed:
-                    target *= max_speed / abs(target)
-                # The shaper: a jerk- and acceleration-limited desired velocity.
-                if tracked:
-                    vd, ad = tv, 0j
-                elif shaped:
-                    err = target - vd
-                    err_n = abs(err)
-                    # ArduPilot's square-root controller on the error's length: linear (gain p)
-                    # near zero, then the rate from which a constant limit L brings the error to
-                    # zero, sqrt(2 L (e - e0 / 2)), e0 = L / p^2; here p = jerk / accel, L = jerk.
-                    if err_n > 1e-12:
-                        if err_n > shaper_linear:
-                            want = sqrt(2.0 * jerk * (err_n - 0.5 * shaper_linear))
-                        else:
-                            want = gain * err_n
-                        want = min(want, accel, err_n / h)
-                        change = err * (want / err_n) - ad
-                    else:
-                        change = -ad
-                    change_n = abs(change)
-                    if change_n > jerk_step:
-                        change *= jerk_step / change_n
-                    ad += change
-                    dv = ad * h
-                    if limit:  # not along the limit while that would grow the velocity error
-                        along = (dv * limit.conjugate()).real
-                        if along > 0 and (last_v_err * limit.conjugate()).real > 0:
-                            dv -= along * limit
-                    vd += dv
-                else:
-                    vd, ad = target, 0j
-                if tracked:
-                    p_ref = tp
-                else:
-                    dp = vd * h
-                    if limit:  # nor the position reference, while that would grow its error
-                        along = (dp * limit.conjugate()).real
-                        if along > 0 and (last_pos_err * limit.conjugate()).real > 0:
-                            dp -= along * limit
-                    p_ref += dp
-                # The position loop back onto the reference (the same square-root controller, p =
-                # pos_p, L = accel), then the PI velocity loop.
-                v_target = vd
-                if pos_p > 0:
-                    pos_err = last_pos_err = p_ref - p_own
-                    pos_n = abs(pos_err)
-                    if pos_n > 1e-12:
-                        if pos_n > pos_linear:
-                            v_target += pos_err * (sqrt(2.0 * accel * (pos_n - 0.5 * pos_linear)) / pos_n)
-                        else:
-                            v_target += pos_p * pos_err
-                v_err = last_v_err = v_target - v
-                di = i_step * v_err
-                if limit:
-                    along = (di * limit.conjugate()).real
-                    if along > 0:
-                        di -= along * limit
-                integral += di
-                if abs(integral) > INTEGRAL_MAX:
-                    integral *= INTEGRAL_MAX / abs(integral)
-                request = ad + vel_p * v_err + integral
-                request_n = abs(request)
-                if request_n > lean:
-                    limit = request / request_n
-                    request *= lean / request_n
-                    request_n = lean
-                else:
-                    limit = 0j
-                # The tilt follows with a lag; the airframe flies against drag.
-                thrust += (request - thrust) * alpha
-                v += (thrust - drag * abs(v) * v) * h
-                if stuck:  # on the surface: it moves with it, whatever its controller asks for
-                    v = surfaces[k]
-                    p += v * h
-                else:
-                    p += (v + wind[s]) * h
-                p_own += v * h
-                if tracked:
-                    tp += tv * h
-                # Vertical: direct (the vertical loops are not what coverage depends on).
-                if law == velocity_law:
-                    vz = vz_in
-                elif law == climb_law:
-                    vz = max(-climb, min(climb, (alt - z) / h))
-                elif law == hold_law:
-                    vz = max(-1.0, min(1.0, alt - z))
-                elif stuck:
-                    vz = 0.0
-                else:  # LAND: to its descent rate from whatever it was doing, at accel_z
-                    wanted = -(descent if z > land_alt else land_speed)
-                    vz = max(vz - accel_z_step, min(vz + accel_z_step, wanted), -z / h)
-                z += vz * h
-                if z <= 1e-9:
-                    z = 0.0
-                    if law == descend_law and not stuck:
-                        stuck = True
-                        touched_rows.append(i)
-                # The land detector: on the ground, and no large lean asked for, for a while.
-                if stuck:
-                    on_ground_s += h  # its throttle winds down to the lower limit first
-                    quiet = request_n <= land_lean and on_ground_s >= spool
-                    grounded_s = grounded_s + h if quiet else 0.0
-                    if grounded_s >= land_trigger:
-                        landed = True
-                        break
-            r.vd, r.ad, r.p_ref, r.p_own, r.integral, r.thrust, r.v = vd, ad, p_ref, p_own, integral, thrust, v
-            r.limit, r.last_pos_err, r.last_v_err = limit, last_pos_err, last_v_err
-            r.ground_s, r.land_elapsed, r.on_ground_s = grounded_s, land_elapsed, on_ground_s
-            positions[k] = [p.real, p.imag, z]
-            track_p[k], on_ground[k] = tp, stuck
-            out_v.append([v.real, v.imag, vz])
-            g = v if stuck else v + wind[-1]
-            out_ground.append([g.real, g.imag, vz])
-            leans.append(abs(request))
-            if queue is not None and not queue:
-                del self._pending[i]
-            if sp is not None:  # a delayed setpoint fell due: it is the one in effect now
-                self.setpoint[i] = sp
-            if landed:
-                landed_rows.append(i)
-        # Back into the arrays.
-        self.position[sel] = positions
-        self.velocity[sel] = out_v
-        self.ground_velocity[sel] = out_ground
-        self.on_ground[sel] = on_ground
-        if any(tracking):
-            self._track_p[sel] = track_p
-        self.lean_request[sel] = leans
-        self.touched_down[touched_rows] = True
-        for i in landed_rows:
+                        v_in[k, s:], vz_in[k, s:] = complex(sp[0], sp[1]), sp[2]
+                        self.setpoint[i] = sp  # the last one due is the one in effect now
+                if not queue:
+                    del self._pending[i]
+        surface = self.surface_velocity[rows]
+        out = _profile_steps(
+            np.ascontiguousarray(rows, dtype=np.int64),
+            h,
+            self.law,
+            self.position,
+            self.target_altitude,
+            self._tracking,
+            self._track_p,
+            self._track_v,
+            self.on_ground,
+            self.velocity,
+            self.ground_velocity,
+            self.lean_request,
+            self.touched_down,
+            v_in,
+            vz_in,
+            surface[:, 0] + 1j * surface[:, 1],
+            wind,
+            self._numbers,
+            self._state,
+            self._clock,
+        )
+        for i in np.flatnonzero(out).tolist():  # the land detector fired
             self.landed[i] = True
             self.set_law(i, Law.GROUND)
+
+
+@numba.njit(cache=True)
+def _profile_steps(
+    rows, h, law_of, position, target_alt, tracking, track_p, track_v, on_ground, velocity,
+    ground_velocity, lean_request, touched_down, v_in, vz_in, surfaces, wind, numbers, state, clock,
+):  # fmt: skip
+    """Each row's velocity loop (sim_backend.profiles) over the steps of h, compiled: the state
+    (``state``, ``clock``) and the plant's arrays are updated in place. Returns which rows' land
+    detectors fired."""
+    landed_out = np.zeros(law_of.size, np.bool_)
+    for k in range(rows.size):
+        i = rows[k]
+        law = law_of[i]
+        row = numbers[i]  # the profile's numbers for steps of h (_Loop.numbers)
+        shaped, accel, jerk, gain, max_speed, shaper_linear = row[0], row[1], row[2], row[3], row[4], row[5]
+        pos_p, pos_linear, vel_p, i_step, lean, drag, alpha = row[6], row[7], row[8], row[9], row[10], row[11], row[12]
+        jerk_step, capped, climb, descent, land_speed, land_alt = row[13], row[14], row[15], row[16], row[17], row[18]
+        land_lean, land_trigger, spool, accel_z_step, brake_delay = row[19], row[20], row[21], row[22], row[23]
+        vd, ad, p_ref, p_own = state[i, _VD], state[i, _AD], state[i, _P_REF], state[i, _P_OWN]
+        integral, thrust, v, limit = state[i, _INTEGRAL], state[i, _THRUST], state[i, _V], state[i, _LIMIT]
+        last_pos_err, last_v_err, land_v0 = state[i, _LAST_POS], state[i, _LAST_V], state[i, _LAND_V0]
+        grounded_s, on_ground_s, land_elapsed = clock[i, _GROUND_S], clock[i, _ON_GROUND_S], clock[i, _LAND_ELAPSED]
+        p = complex(position[i, 0], position[i, 1])
+        z = position[i, 2]
+        stuck = on_ground[i] and law == _DESCEND
+        tracked = tracking[i]
+        tp, tv = track_p[i], track_v[i]
+        alt = target_alt[i]
+        request = 0j
+        request_n = 0.0
+        vz = velocity[i, 2]
+        landed = False
+        for s in range(v_in.shape[1]):
+            if law == _VELOCITY:
+                target = v_in[k, s]
+            elif law == _DESCEND and land_elapsed < brake_delay:  # LAND brakes late
+                target = land_v0
+                land_elapsed += h
+            else:
+                target = 0j
+            if capped > 0.0 and abs(target) > max_speed:
+                target *= max_speed / abs(target)
+            # The shaper: a jerk- and acceleration-limited desired velocity.
+            if tracked:
+                vd, ad = tv, 0j
+            elif shaped > 0.0:
+                err = target - vd
+                err_n = abs(err)
+                # ArduPilot's square-root controller on the error's length: linear (gain p) near
+                # zero, then the rate from which a constant limit L brings the error to zero,
+                # sqrt(2 L (e - e0 / 2)), e0 = L / p^2; here p = jerk / accel, L = jerk.
+                if err_n > 1e-12:
+                    if err_n > shaper_linear:
+                        want = math.sqrt(2.0 * jerk * (err_n - 0.5 * shaper_linear))
+                    else:
+                        want = gain * err_n
+                    want = min(want, accel, err_n / h)
+                    change = err * (want / err_n) - ad
+                else:
+                    change = -ad
+                change_n = abs(change)
+                if change_n > jerk_step:
+                    change *= jerk_step / change_n
+                ad += change
+                dv = ad * h
+                if limit != 0j:  # not along the limit while that would grow the velocity error
+                    along = (dv * limit.conjugate()).real
+                    if along > 0 and (last_v_err * limit.conjugate()).real > 0:
+                        dv -= along * limit
+                vd += dv
+            else:
+                vd, ad = target, 0j
+            if tracked:
+                p_ref = tp
+            else:
+                dp = vd * h
+                if limit != 0j:  # nor the position reference, while that would grow its error
+                    along = (dp * limit.conjugate()).real
+                    if along > 0 and (last_pos_err * limit.conjugate()).real > 0:
+                        dp -= along * limit
+                p_ref += dp
+            # The position loop back onto the reference (the same square-root controller, p =
+            # pos_p, L = accel), then the PI velocity loop.
+            v_target = vd
+            if pos_p > 0:
+                pos_err = p_ref - p_own
+                last_pos_err = pos_err
+                pos_n = abs(pos_err)
+                if pos_n > 1e-12:
+                    if pos_n > pos_linear:
+                        v_target += pos_err * (math.sqrt(2.0 * accel * (pos_n - 0.5 * pos_linear)) / pos_n)
+                    else:
+                        v_target += pos_p * pos_err
+            v_err = v_target - v
+            last_v_err = v_err
+            di = i_step * v_err
+            if limit != 0j:
+                along = (di * limit.conjugate()).real
+                if along > 0:
+                    di -= along * limit
+            integral += di
+            if abs(integral) > INTEGRAL_MAX:
+                integral *= INTEGRAL_MAX / abs(integral)
+            request = ad + vel_p * v_err + integral
+            request_n = abs(request)
+            if request_n > lean:
+                limit = request / request_n
+                request *= lean / request_n
+                request_n = lean
+            else:
+                limit = 0j
+            # The tilt follows with a lag; the airframe flies against drag.
+            thrust += (request - thrust) * alpha
+            v += (thrust - drag * abs(v) * v) * h
+            if stuck:  # on the surface: it moves with it, whatever its controller asks for
+                v = surfaces[k]
+                p += v * h
+            else:
+                p += (v + wind[s]) * h
+            p_own += v * h
+            if tracked:
+                tp += tv * h
+            # Vertical: direct (the vertical loops are not what coverage depends on).
+            if law == _VELOCITY:
+                vz = vz_in[k, s]
+            elif law == _CLIMB:
+                vz = max(-climb, min(climb, (alt - z) / h))
+            elif law == _HOLD:
+                vz = max(-1.0, min(1.0, alt - z))
+            elif stuck:
+                vz = 0.0
+            else:  # LAND: to its descent rate from whatever it was doing, at accel_z
+                wanted = -(descent if z > land_alt else land_speed)
+                vz = max(vz - accel_z_step, min(vz + accel_z_step, wanted), -z / h)
+            z += vz * h
+            if z <= 1e-9:
+                z = 0.0
+                if law == _DESCEND and not stuck:
+                    stuck = True
+                    touched_down[i] = True
+            # The land detector: on the ground, and no large lean asked for, for a while.
+            if stuck:
+                on_ground_s += h  # its throttle winds down to the lower limit first
+                quiet = request_n <= land_lean and on_ground_s >= spool
+                grounded_s = grounded_s + h if quiet else 0.0
+                if grounded_s >= land_trigger:
+                    landed = True
+                    break
+        state[i, _VD], state[i, _AD], state[i, _P_REF], state[i, _P_OWN] = vd, ad, p_ref, p_own
+        state[i, _INTEGRAL], state[i, _THRUST], state[i, _V], state[i, _LIMIT] = integral, thrust, v, limit
+        state[i, _LAST_POS], state[i, _LAST_V] = last_pos_err, last_v_err
+        clock[i, _GROUND_S], clock[i, _ON_GROUND_S], clock[i, _LAND_ELAPSED] = grounded_s, on_ground_s, land_elapsed
+        position[i, 0], position[i, 1], position[i, 2] = p.real, p.imag, z
+        track_p[i] = tp
+        on_ground[i] = stuck
+        velocity[i, 0], velocity[i, 1], velocity[i, 2] = v.real, v.imag, vz
+        g = v if stuck else v + wind[-1]
+        ground_velocity[i, 0], ground_velocity[i, 1], ground_velocity[i, 2] = g.real, g.imag, vz
+        lean_request[i] = abs(request)
+        landed_out[i] = landed
+    return landed_out
 
 
 __all__ = ["Law", "VehiclePlant"]
