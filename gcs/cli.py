@@ -106,11 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
     bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
-    scenario = bench_sub.add_parser("run", help="wall time of a whole mock run, recording included")
+    scenario = bench_sub.add_parser("run", help="wall time of whole mock runs, with and without a recording")
     scenario.add_argument("--fleet", type=Path, default=Path("fleet.yaml"))
     scenario.add_argument("--repeat", type=int, default=3, help="runs to time (the median is reported)")
     scenario.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     scenario.add_argument("--json", type=Path, help="write the results here as JSON")
+    scenario.add_argument(
+        "--baseline", metavar="REV", help="also time this git revision's code, alternated with this checkout's"
+    )
     mav = bench_sub.add_parser("mavlink", help="how many MAVLink mock vehicles one gcs serves in time")
     mav.add_argument("--vehicles", default="25,50,100,150,200,250", help="fleet sizes to try (comma separated)")
     mav.add_argument("--rate", type=_positive_float, default=20.0, help="control and telemetry rate, Hz")
@@ -298,7 +301,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from gcs.bench import bench_mavlink, bench_run
 
     if args.bench == "run":
-        return bench_run(args.fleet, args.repeat, args.overrides, args.json)
+        return bench_run(args.fleet, args.repeat, args.overrides, args.json, args.baseline)
     if args.bench == "profile":
         from gcs.bench_profile import bench_profile
         from sim_backend.profiles import profile

@@ -423,7 +423,7 @@ class FleetManager:
         for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
             vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 
-        self._sent = np.roll(self._sent, 1, axis=1)
+        self._sent[:, 1:] = self._sent[:, :-1].copy()  # newest first: one shift, in place
         self._sent[:, 0] = command
         airborne = (tel.flight != LANDED) & tel.link_ok  # a UAV not heard is not counted in the air
         if self.separation_radius > 0.0:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numba
 import numpy as np
@@ -54,18 +55,42 @@ class Stopping:
         return v * self.reaction_s + braking
 
 
+@numba.njit(cache=True)
+def _braking_speed(d, reaction_s, accel):
+    t = max(reaction_s, 1e-6)
+    if d <= 0.0:
+        return d / max(t, PART_S)
+    linear = d / t
+    if math.isinf(accel):
+        return linear
+    return min(accel * (math.sqrt(t * t + 2.0 * d / accel) - t), linear)
+
+
+@numba.vectorize(cache=True)
+def _braking_speeds(d, reaction_s, accel):
+    return _braking_speed(d, reaction_s, accel)
+
+
 def braking_speed(
     d: NDArray[np.float64], reaction_s: NDArray[np.float64], accel: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """v_max(d): the speed towards a face d metres away that stops at the face (negative when d < 0:
     away from it, making up the shortfall over PART_S)."""
-    d = np.asarray(d, dtype=float)
-    t = np.maximum(np.asarray(reaction_s, dtype=float), 1e-6)
-    a = np.asarray(accel, dtype=float)
-    linear = d / t
-    with np.errstate(invalid="ignore", over="ignore"):
-        curved = np.where(np.isfinite(a), a * (np.sqrt(t * t + 2.0 * np.maximum(d, 0.0) / a) - t), linear)
-    return np.where(d > 0.0, np.minimum(curved, linear), d / np.maximum(t, PART_S))
+    return _braking_speeds(
+        np.asarray(d, dtype=float), np.asarray(reaction_s, dtype=float), np.asarray(accel, dtype=float)
+    )
+
+
+@numba.njit(cache=True)
+def _face(positions, i, j, radius):
+    """UAV i's buffered face towards j: its unit normal (towards j) and its distance from p_i."""
+    gx, gy = positions[j, 0] - positions[i, 0], positions[j, 1] - positions[i, 1]
+    length = math.hypot(gx, gy)
+    if length < 1e-6:  # a fleet started from one point: each UAV parts along a direction of its own
+        gx = math.cos(GOLDEN_ANGLE * j) - math.cos(GOLDEN_ANGLE * i)
+        gy = math.sin(GOLDEN_ANGLE * j) - math.sin(GOLDEN_ANGLE * i)
+    norm = math.hypot(gx, gy)
+    return gx / norm, gy / norm, 0.5 * length - radius
 
 
 def buffered_cell_faces(
@@ -74,17 +99,18 @@ def buffered_cell_faces(
     """Every ordered pair (i, j), i != j: the unit normal n_ij (towards j) of i's buffered face
     and its distance d_ij = |p_j - p_i| / 2 - radius from p_i. Coincident UAVs get an arbitrary
     but opposite normal each (they must part)."""
-    m = positions.shape[0]
-    i, j = np.nonzero(~np.eye(m, dtype=bool))
-    gap = positions[j] - positions[i]
-    length = np.hypot(gap[:, 0], gap[:, 1])
-    same = length < 1e-6
-    if same.any():  # a fleet started from one point: each UAV parts along a direction of its own
-        angle = GOLDEN_ANGLE * np.arange(m)
-        spread = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-        gap[same] = spread[j[same]] - spread[i[same]]
-    normal = gap / np.hypot(gap[:, 0], gap[:, 1])[:, None]
-    return i, j, normal, 0.5 * length - radius
+    i, j = _ordered_pairs(positions.shape[0])
+    normal, distance = _faces(np.ascontiguousarray(positions, dtype=np.float64), i, j, float(radius))
+    return i, j, normal, distance
+
+
+@numba.njit(cache=True)
+def _faces(positions, i, j, radius):
+    normal = np.empty((i.size, 2))
+    distance = np.empty(i.size)
+    for p in range(i.size):
+        normal[p, 0], normal[p, 1], distance[p] = _face(positions, i[p], j[p], radius)
+    return normal, distance
 
 
 def closest_feasible(
@@ -147,31 +173,6 @@ def _closest_feasible(wx, wy, normals, limits, use):
     return least_x, least_y
 
 
-@numba.njit(cache=True)
-def _held_commands(out, row_of, normal, limit, wall, max_speed):
-    """Each row's command held to its faces (``row_of`` sorted): the closest feasible command;
-    where walls and other UAVs cannot all be kept, the other UAVs are (a fence has its margin, a
-    UAV none); never faster than the UAV may fly (where the limits cannot all be met, this is the
-    best it can do, in their direction)."""
-    f = 0
-    while f < row_of.size:
-        r = row_of[f]
-        g = f
-        while g < row_of.size and row_of[g] == r:
-            g += 1
-        normals, limits, walls = normal[f:g], limit[f:g], wall[f:g]
-        every = np.ones(g - f, np.bool_)
-        x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, every)
-        if walls.any() and not walls.all():
-            apart = ~walls
-            if _violation(x, y, normals, limits, apart) > FEASIBLE_TOL:
-                x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, apart)
-        speed = math.hypot(x, y)
-        scale = min(1.0, max_speed[r] / speed) if speed > 0.0 else 1.0
-        out[r, 0], out[r, 1] = x * scale, y * scale
-        f = g
-
-
 def limit_to_buffered_cells(
     command: NDArray[np.float64],
     positions: NDArray[np.float64],
@@ -199,58 +200,110 @@ def limit_to_buffered_cells(
     (rows, unit normals, distances) (the fence's: gcs.fence.fence_walls), in the same programme.
     Returns a new array; rows whose faces are all beyond a stop from full speed are the command
     unchanged."""
-    out = np.array(command, dtype=float, copy=True)
     m = positions.shape[0]
-    if radius > 0.0:
-        i, _, normal, distance = buffered_cell_faces(positions, radius)
-    else:
-        i, normal, distance = np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
-    carried = np.zeros(i.size)  # the speed a face itself moves at along its normal
-    if radius > 0.0 and obstacles is not None and obstacles.shape[0]:
-        rows, cols = np.nonzero(near if near is not None else np.ones((m, obstacles.shape[0]), dtype=bool))
-        gap = obstacles[cols] - positions[rows]
-        length = np.maximum(np.hypot(gap[:, 0], gap[:, 1]), 1e-9)
-        towards = gap / length[:, None]
-        i = np.concatenate([i, rows])
-        normal = np.concatenate([normal, towards])
-        room = 2.0 * radius if obstacle_extra is None else 2.0 * radius + obstacle_extra[cols]
-        distance = np.concatenate([distance, length - room])
-        moving = (
-            np.zeros(rows.size)
-            if obstacle_velocity is None
-            else np.einsum("pk,pk->p", obstacle_velocity[cols], towards)
-        )
-        carried = np.concatenate([carried, moving])
-    wall = np.zeros(i.size, dtype=bool)
-    if walls is not None and walls[0].size:
-        i = np.concatenate([i, walls[0]])
-        normal = np.concatenate([normal, walls[1]])
-        distance = np.concatenate([distance, walls[2]])
-        carried = np.concatenate([carried, np.zeros(walls[0].size)])
-        wall = np.concatenate([wall, np.ones(walls[0].size, dtype=bool)])
-    if i.size == 0:
+    out = np.array(command, dtype=float, copy=True)
+    if m == 0:
         return out
-    limit = braking_speed(distance, reaction_s[i], accel[i]) + carried
-    if drift is not None:
-        limit = limit - np.einsum("pk,pk->p", drift[i], normal)
-    binding = limit < max_speed[i]  # a face that full speed can reach before stopping
-    if not binding.any():
-        return out
-    i, normal, limit, wall = i[binding], normal[binding], limit[binding], wall[binding]
-    order = np.argsort(i, kind="stable")
-    _held_commands(
+    k = 0 if obstacles is None or radius <= 0.0 else obstacles.shape[0]
+    _held_in_cells(
         out,
-        np.ascontiguousarray(i[order], dtype=np.int64),
-        np.ascontiguousarray(normal[order]),
-        np.ascontiguousarray(limit[order]),
-        np.ascontiguousarray(wall[order]),
+        np.ascontiguousarray(positions, dtype=np.float64),
+        float(radius),
+        np.ascontiguousarray(reaction_s, dtype=np.float64),
+        np.ascontiguousarray(accel, dtype=np.float64),
         np.ascontiguousarray(max_speed, dtype=np.float64),
+        np.ascontiguousarray(obstacles if k else np.zeros((0, 2)), dtype=np.float64),
+        np.ascontiguousarray(near if k and near is not None else np.ones((m, k), dtype=bool)),
+        np.ascontiguousarray(obstacle_velocity if k and obstacle_velocity is not None else np.zeros((k, 2))),
+        np.ascontiguousarray(obstacle_extra if k and obstacle_extra is not None else np.zeros(k), dtype=np.float64),
+        np.ascontiguousarray(drift if drift is not None else np.zeros((m, 2)), dtype=np.float64),
+        np.ascontiguousarray(walls[0] if walls is not None else np.zeros(0), dtype=np.int64),
+        np.ascontiguousarray(walls[1] if walls is not None else np.zeros((0, 2)), dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(walls[2] if walls is not None else np.zeros(0), dtype=np.float64),
     )
     return out
 
 
+@numba.njit(cache=True)
+def _held_in_cells(
+    out, positions, radius, reaction_s, accel, max_speed, obstacles, near, obstacle_velocity,
+    obstacle_extra, drift, wall_rows, wall_normals, wall_distances,
+):  # fmt: skip
+    """limit_to_buffered_cells row by row: each row's faces (the other UAVs', the obstacles', the
+    walls'), each face's limit v_max(d) + the face's own speed - the drift along it; those full
+    speed can reach (binding) go to the row's programme (``_held_commands``' rules)."""
+    m = positions.shape[0]
+    size = (m - 1 if radius > 0.0 else 0) + obstacles.shape[0] + wall_rows.size
+    normals = np.empty((max(size, 1), 2))
+    limits = np.empty(max(size, 1))
+    walled = np.empty(max(size, 1), np.bool_)
+    for i in range(m):
+        count = 0
+        t, a, top = reaction_s[i], accel[i], max_speed[i]
+        for f in range(size):
+            if radius > 0.0 and f < m - 1:  # the other UAVs' faces, j in order
+                j = f if f < i else f + 1
+                nx, ny, d = _face(positions, i, j, radius)
+                carried, is_wall = 0.0, False
+            elif f < (m - 1 if radius > 0.0 else 0) + obstacles.shape[0]:
+                o = f - (m - 1 if radius > 0.0 else 0)
+                if not near[i, o]:
+                    continue
+                gx, gy = obstacles[o, 0] - positions[i, 0], obstacles[o, 1] - positions[i, 1]
+                length = max(math.hypot(gx, gy), 1e-9)
+                nx, ny = gx / length, gy / length
+                d = length - (2.0 * radius + obstacle_extra[o])
+                carried = obstacle_velocity[o, 0] * nx + obstacle_velocity[o, 1] * ny
+                is_wall = False
+            else:
+                w = f - (m - 1 if radius > 0.0 else 0) - obstacles.shape[0]
+                if wall_rows[w] != i:
+                    continue
+                nx, ny, d, carried, is_wall = wall_normals[w, 0], wall_normals[w, 1], wall_distances[w], 0.0, True
+            limit = _braking_speed(d, t, a) + carried - (drift[i, 0] * nx + drift[i, 1] * ny)
+            if limit < top:  # a face that full speed can reach before stopping
+                normals[count, 0], normals[count, 1], limits[count], walled[count] = nx, ny, limit, is_wall
+                count += 1
+        if count:
+            _hold_row(out, i, normals[:count], limits[:count], walled[:count], top)
+
+
+@numba.njit(cache=True)
+def _hold_row(out, r, normals, limits, walls, top):
+    """Row r's command held to its faces: the closest feasible command; where walls and other UAVs
+    cannot all be kept, the other UAVs are (a fence has its margin, a UAV none); never faster than
+    the UAV may fly (where the limits cannot all be met, this is the best it can do, in their
+    direction)."""
+    every = np.ones(limits.size, np.bool_)
+    x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, every)
+    if walls.any() and not walls.all():
+        apart = ~walls
+        if _violation(x, y, normals, limits, apart) > FEASIBLE_TOL:
+            x, y = _closest_feasible(out[r, 0], out[r, 1], normals, limits, apart)
+    speed = math.hypot(x, y)
+    scale = min(1.0, top / speed) if speed > 0.0 else 1.0
+    out[r, 0], out[r, 1] = x * scale, y * scale
+
+
 def closest_approach(positions: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
     """Every unordered pair (a < b) of rows and their distance in the plane."""
-    a, b = np.triu_indices(positions.shape[0], k=1)
+    a, b = _unordered_pairs(positions.shape[0])
     gap = positions[b] - positions[a]
     return a, b, np.hypot(gap[:, 0], gap[:, 1])
+
+
+@lru_cache(maxsize=64)
+def _ordered_pairs(m: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Every (i, j), i != j, of m rows (kept: asked for every tick, for a handful of sizes)."""
+    i, j = np.nonzero(~np.eye(m, dtype=bool))
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
+@lru_cache(maxsize=64)
+def _unordered_pairs(m: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    a, b = np.triu_indices(m, k=1)
+    a.setflags(write=False)
+    b.setflags(write=False)
+    return a, b

@@ -11,8 +11,9 @@ through their profile's velocity loop (shaper, position reference, PI, tilt limi
 drag; see ``sim_backend.profiles``), integrated at ``physics_hz``, one row after the other in
 complex arithmetic (x + iy), compiled with numba (``_profile_steps``): for the few to few hundred
 vehicles a mock hosts that is many times faster than numpy, whose per-call cost dominates arrays
-of eight, and than the same loop in Python (measured: docs/performance.md). The wind xi is added to the ground velocity on top of the vehicle's own:
-it is what the autopilot's loops do not see and so do not reject.
+of eight, and than the same loop in Python (measured: docs/performance.md). The wind xi is
+added to the ground velocity on top of the vehicle's own: it is what the autopilot's loops do
+not see and so do not reject.
 """
 
 from __future__ import annotations

@@ -11,16 +11,16 @@ that boundary is made of two kinds of segments:
 Both are found with arrays over all sites at once. A Voronoi edge of the pair (i, j) is the part
 of their bisector x = q + s w where i (and j) is nearer than every other candidate site k: each
 k bounds s on one side, so the edge is an interval [s_lo, s_hi] found by a max and a min. Small
-fleets test every pair against every site, in one compiled pass (numba: at the paper's n = 8
-the same steps as arrays cost ~100 numpy calls' fixed overhead, 6x the compiled pass). Large ones take the edges straight from qhull's
-Delaunay triangulation: the Voronoi edge of a Delaunay edge runs between the circumcentres of
-its two triangles (from the one circumcentre outwards, on the hull); points qhull cannot
-triangulate cleanly (collinear, or merged) go the general way, pairs and candidates from their
-Delaunay neighbours or their order on the line. The interval is then cut where it crosses the
-region's boundary (only edges near it, found on a coarse grid, are tested), and each piece is
-kept if its midpoint lies inside the region. Pieces of a non-convex region, holes, and cells in
-several parts need nothing special: every boundary segment is found and oriented, and the
-integrals add up.
+fleets test every pair against every site, in one compiled pass (numba: at the paper's n = 8 the
+same steps as arrays cost ~100 numpy calls' fixed overhead, 6x the compiled pass). Large ones
+take the edges straight from qhull's Delaunay triangulation: the Voronoi edge of a Delaunay edge
+runs between the circumcentres of its two triangles (from the one circumcentre outwards, on the
+hull); points qhull cannot triangulate cleanly (collinear, or merged) go the general way, pairs
+and candidates from their Delaunay neighbours or their order on the line. The interval is then
+cut where it crosses the region's boundary (only edges near it, found on a coarse grid, are
+tested), and each piece is kept if its midpoint lies inside the region. Pieces of a non-convex
+region, holes, and cells in several parts need nothing special: every boundary segment is found
+and oriented, and the integrals add up.
 """
 
 from __future__ import annotations
