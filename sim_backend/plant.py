@@ -248,8 +248,9 @@ class VehiclePlant:
         if rest.any():
             self._apply_due(now, rest)
             k = max(1, substeps)
-            midpoints = wind_t + (dt / k) * (np.arange(k) + 0.5)
-            drift = self.wind.at(midpoints).sum(axis=0) * (dt / k)
+            # Plain floats: for the few midpoints of a tick, numpy's per-call cost is most of it.
+            moved = sum(self.wind.at_list([wind_t + (dt / k) * (s + 0.5) for s in range(k)])) * (dt / k)
+            drift = np.array([moved.real, moved.imag])
             self._ideal_step(dt, drift, rest)
         if dynamic.any():
             self._dynamic_steps(now, dt, wind_t, np.flatnonzero(dynamic))
