@@ -249,6 +249,7 @@ class Recorder:
         queue_batches: int = QUEUE_BATCHES,
         flush_every_s: float | None = None,
         max_flush_s: float | None = None,
+        inline_footer: bool = False,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -261,6 +262,9 @@ class Recorder:
         self.max_flush_s = max_flush_s
         self._flushed_t = -float(info.get("dt", 0.0))  # mission time of the last tick handed over
         self.wait_for_writer = wait_for_writer
+        # A run known to be short (a mock run of minutes) lets rerun write the footer as the file
+        # closes: its manifest's memory is a few KB per chunk, and no copy is made at the end.
+        self.inline_footer = inline_footer
         self._buffer = _Buffer()
         self._tick = 0
         self._closed = False
@@ -280,11 +284,10 @@ class Recorder:
         )
         if viewer:  # the file and a live viewer, both
             rr.spawn(connect=False, default_blueprint=run_blueprint(), recording=self.rec)
-            self.rec.set_sinks(
-                rr.FileSink(str(self.path), write_footer=False), rr.GrpcSink(), default_blueprint=run_blueprint()
-            )
+            sink = rr.FileSink(str(self.path), write_footer=inline_footer)
+            self.rec.set_sinks(sink, rr.GrpcSink(), default_blueprint=run_blueprint())
         else:
-            self.rec.save(self.path, default_blueprint=run_blueprint(), write_footer=False)
+            self.rec.save(self.path, default_blueprint=run_blueprint(), write_footer=inline_footer)
         self.rec.log("run/info", rr.AnyValues(**info, phases=PHASE_NAMES), static=True)
         self.rec.log("run/config", rr.TextDocument(config_yaml, media_type="text/markdown"), static=True)
         # Class id = a UAV's row: its label, and its colour for its cell.
@@ -546,7 +549,8 @@ class Recorder:
             if self._error is None:
                 raise RecordingWriteError(f"{self.path}: could not finish the recording: {exc}") from exc
         else:
-            self.footer_warning = add_footer(self.path)
+            if not self.inline_footer:
+                self.footer_warning = add_footer(self.path)
         if self._error is not None:
             raise RecordingWriteError(
                 f"{self.path}: the recording's writer failed ({type(self._error).__name__}: {self._error});"

@@ -45,6 +45,7 @@ from gcs.vehicles.base import Backend, PreflightError
 FLUSH_EVERY_S = 2.0
 MAX_FLUSH_S = 30.0  # ... growing to this in a long run (rerun's memory per batch written: docs/recording.md)
 MAX_BATCH_TICKS = 3000  # and never more ticks than this in one batch (its memory)
+INLINE_FOOTER_MAX_S = 1800.0  # mock runs up to this long: rerun writes the footer as the file closes
 
 
 @dataclass(frozen=True)
@@ -287,6 +288,9 @@ def run_fleet(
             # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
             # time cannot: there a batch the writer has no room for is dropped, and counted.
             wait_for_writer=options.mock,
+            # The footer's manifest in memory is nothing for a mock run of minutes; a long or a
+            # live run gets it afterwards (add_footer), so that its memory stays flat.
+            inline_footer=options.mock and duration <= INLINE_FOOTER_MAX_S,
         )
     metrics = RunMetrics(
         settle_s=config.run.settle_s,
