@@ -55,7 +55,7 @@ class Stopping:
         return v * self.reaction_s + braking
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _braking_speed(d, reaction_s, accel):
     t = max(reaction_s, 1e-6)
     if d <= 0.0:
@@ -81,7 +81,7 @@ def braking_speed(
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _face(positions, i, j, radius):
     """UAV i's buffered face towards j: its unit normal (towards j) and its distance from p_i."""
     gx, gy = positions[j, 0] - positions[i, 0], positions[j, 1] - positions[i, 1]
@@ -104,7 +104,7 @@ def buffered_cell_faces(
     return i, j, normal, distance
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _faces(positions, i, j, radius):
     normal = np.empty((i.size, 2))
     distance = np.empty(i.size)
@@ -124,7 +124,7 @@ def closest_feasible(
     return np.array([x, y])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _violation(x, y, normals, limits, use):
     worst = -np.inf
     for f in range(limits.size):
@@ -133,7 +133,7 @@ def _violation(x, y, normals, limits, use):
     return worst
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _closest_feasible(wx, wy, normals, limits, use):
     """closest_feasible over the faces ``use`` marks. The optimum of a 2-D quadratic programme is
     the wanted point, its projection on one face's line, or two lines' crossing: each candidate is
@@ -224,7 +224,7 @@ def limit_to_buffered_cells(
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _held_in_cells(
     out, positions, radius, reaction_s, accel, max_speed, obstacles, near, obstacle_velocity,
     obstacle_extra, drift, wall_rows, wall_normals, wall_distances,
@@ -268,7 +268,7 @@ def _held_in_cells(
             _hold_row(out, i, normals[:count], limits[:count], walled[:count], top)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _hold_row(out, r, normals, limits, walls, top):
     """Row r's command held to its faces: the closest feasible command; where walls and other UAVs
     cannot all be kept, the other UAVs are (a fence has its margin, a UAV none); never faster than

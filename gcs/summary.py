@@ -36,6 +36,42 @@ def min_pairwise_distance(points: NDArray[np.float64]) -> float:
     return float(distance[:, 1].min())
 
 
+def _in_order(total: float, terms: NDArray[np.float64]) -> float:
+    """``total`` plus the terms one by one, as a tick-by-tick sum would round (cumsum is sequential)."""
+    return float(np.cumsum(np.concatenate(([total], terms)))[-1])
+
+
+def _top(values: NDArray[np.float64]) -> float:
+    """The largest of (ticks, m) values, a tick with a NaN left out whole (-inf: none), as
+    ``max(figure, float(np.max(row)))`` tick by tick has it."""
+    per = values.max(axis=1)
+    per = per[~np.isnan(per)]
+    return float(per.max()) if per.size else -math.inf
+
+
+def _closest_covering(position: NDArray[np.float64], covering: NDArray[np.bool_]) -> float:
+    """The smallest ``min_pairwise_distance`` among the covering UAVs over (ticks, n) rows; a tick
+    with a NaN distance counts for nothing, as ``min(figure, nan)`` tick by tick has it (inf: none)."""
+    ticks, n = covering.shape
+    if n > 64:  # min_pairwise_distance's k-d tree, tick by tick
+        out = math.inf
+        for row in range(ticks):
+            if int(covering[row].sum()) >= 2:
+                out = min(out, min_pairwise_distance(position[row][covering[row]]))
+        return out
+    a, b = _pairs(n)
+    out = math.inf
+    step = max(1, PAIR_CHUNK // a.size)
+    for lo in range(0, ticks, step):
+        p, c = position[lo : lo + step], covering[lo : lo + step]
+        gap_x, gap_y = p[:, a, 0] - p[:, b, 0], p[:, a, 1] - p[:, b, 1]
+        per = np.where(c[:, a] & c[:, b], gap_x**2 + gap_y**2, np.inf).min(axis=1)
+        per = per[~np.isnan(per)]
+        if per.size:
+            out = min(out, float(np.sqrt(per.min())))
+    return out
+
+
 @dataclass(frozen=True)
 class RunArrays:
     """Per-tick samples of a run: (ticks,) or (ticks, n) arrays, n UAVs in fleet-file order."""
@@ -98,11 +134,35 @@ def battery_summary(
     return out
 
 
+BLOCK_TICKS = 256  # ticks buffered before they are folded into the figures (fewer for large fleets)
+BLOCK_SAMPLES = 1 << 14  # at most about this many (tick, UAV) samples a block
+PAIR_CHUNK = 1 << 16  # (tick, pair) samples folded at a time: the fold's scratch stays small
+
+
+class _Block:
+    """Up to ``rows`` ticks' inputs, copied in (callers may reuse their arrays), for one fold."""
+
+    def __init__(self, n: int) -> None:
+        rows = max(1, min(BLOCK_TICKS, BLOCK_SAMPLES // max(n, 1)))
+        self.rows, self.k = rows, 0
+        self.t = np.empty(rows)
+        self.covering, self.airborne, self.inside = (np.empty((rows, n), bool) for _ in range(3))
+        self.error, self.command_speed, self.soc = (np.empty((rows, n)) for _ in range(3))
+        self.position = np.empty((rows, n, 2))
+        self.altitude, self.fence_out, self.band_out = (np.empty((rows, n)) for _ in range(3))
+        self.phase = np.empty((rows, n), np.int64)
+        self.given = (False, False, False)  # these rows have (altitude and phase, fence_out, band_out)
+
+
 @dataclass
 class RunMetrics:
     """The summary's figures, accumulated tick by tick in memory that does not grow with the run
-    (O(UAVs)): a live run feeds it as it flies, ``gcs inspect`` the ticks read back from a
-    recording, so both print the same numbers from the same arithmetic.
+    (O(UAVs x block)): a live run feeds it as it flies, ``gcs inspect`` the ticks read back from
+    a recording, so both print the same numbers from the same arithmetic.
+
+    ``add`` only copies a tick's inputs into a block of up to BLOCK_TICKS ticks; a full block, and
+    any read of the figures, folds the block into them with whole-block numpy (the per-tick
+    arithmetic of each figure, in tick order: the figures do not depend on where blocks end).
 
     Settled errors: every tick at least settle_s after the start and after every change of the
     covering set, and for each UAV from its first arrival (within ``arrival_m`` of its
@@ -116,7 +176,7 @@ class RunMetrics:
     _t0: float = 0.0
     _t_last: float = 0.0
     _gaps: int = 0
-    _covering: NDArray[np.bool_] | None = None
+    _covering: NDArray[np.bool_] | None = None  # the covering set of the last folded tick
     _last_change: float = -math.inf
     _arrival: NDArray[np.float64] | None = None  # (n,) first arrival, NaN: not yet
     _sq: float = 0.0  # sum of squared settled errors (of arrived UAVs), their count and largest
@@ -142,6 +202,7 @@ class RunMetrics:
     _fence_max: float = 0.0
     _band_ticks: int = 0  # the same for the altitude band
     _band_max: float = 0.0
+    _block: _Block | None = field(default=None, repr=False)  # the ticks not folded yet
 
     def add(
         self,
@@ -159,95 +220,152 @@ class RunMetrics:
         fence_out: NDArray[np.float64] | None = None,
         band_out: NDArray[np.float64] | None = None,
     ) -> None:
-        """One tick's figures; ``fence_out``/``band_out`` (n,): m outside the fence's polygon and
-        altitude band (None: no fence)."""
-        covering = np.asarray(covering, dtype=bool)
-        n = covering.size
-        if self.ticks == 0:
+        """One tick's figures: (n,) arrays (``position`` (n, 2)), n fixed by the first tick;
+        ``fence_out``/``band_out``: m outside the fence's polygon and altitude band (None: no
+        fence)."""
+        block = self._block
+        if block is None:
+            n = np.asarray(covering, dtype=bool).size
             self._t0, self._n = t, n
             self._arrival = np.full(n, np.nan)
             self._held_sq, self._held_count, self._held_max = np.zeros(n), np.zeros(n, np.int64), np.full(n, -np.inf)
+            block = self._block = _Block(n)
         elif self.dt > 0:
             self._gaps += max(0, round((t - self._t_last) / self.dt) - 1)
-        if self._covering is None or not np.array_equal(covering, self._covering):
-            self._last_change = t
-        self._covering = covering.copy()
+        given = (altitude is not None and phase is not None, fence_out is not None, band_out is not None)
+        if given != block.given:  # a block's rows all have the same optional inputs
+            self._fold()
+            block.given = given
+        k = block.k
+        block.t[k] = t
+        block.covering[k] = covering
+        block.airborne[k] = airborne
+        block.error[k] = error
+        block.position[k] = position
+        block.command_speed[k] = command_speed
+        block.inside[k] = inside
+        block.soc[k] = soc
+        if given[0]:
+            block.altitude[k], block.phase[k] = altitude, phase
+        if given[1]:
+            block.fence_out[k] = fence_out
+        if given[2]:
+            block.band_out[k] = band_out
+        block.k = k + 1
         self.ticks += 1
         self._t_last = t
+        self._cost_sum += float(coverage_cost)
+        self._cost_last = float(coverage_cost)
+        if block.k == block.rows:
+            self._fold()
 
-        err = np.where(covering, error, np.nan)
+    def _fold(self) -> None:
+        """The buffered ticks into the figures, each figure as its tick-by-tick rule would have it."""
+        block = self._block
+        if block is None or block.k == 0:
+            return
+        k, n = block.k, self._n
+        block.k = 0
+        t, covering, airborne = block.t[:k], block.covering[:k], block.airborne[:k]
+        position = block.position[:k]
+
+        # The settle window restarts at every tick whose covering set differs from the one before.
+        changed = np.empty(k, bool)
+        changed[0] = self._covering is None or not np.array_equal(covering[0], self._covering)
+        changed[1:] = (covering[1:] != covering[:-1]).any(axis=1)
+        at = np.where(changed, np.arange(k), -1)
+        np.maximum.accumulate(at, out=at)
+        since = np.where(at >= 0, t[at], self._last_change)
+        settled = (t - since >= self.settle_s - 1e-9)[:, None]
+        self._last_change = float(since[-1])
+        self._covering = covering[-1].copy()
+
+        err = np.where(covering, block.error[:k], np.nan)
+        finite = np.isfinite(err)
         arrival = self._arrival
         assert arrival is not None and self._held_sq is not None
         assert self._held_count is not None and self._held_max is not None
-        newly = np.isnan(arrival) & (np.nan_to_num(err, nan=np.inf) <= self.arrival_m)
-        if newly.any():  # what they were held for, before they arrived, does not count
-            arrival[newly] = t
-            self._held_sq[newly], self._held_count[newly], self._held_max[newly] = 0.0, 0, -np.inf
-        finite = np.isfinite(err)
-        if t - self._last_change >= self.settle_s - 1e-9:
-            counted = finite & ~np.isnan(arrival)
-            values = err[counted]
-            if values.size:
-                self._sq += float(np.dot(values, values))
-                self._count += int(values.size)
-                self._max = max(self._max, float(values.max()))
-            held = finite & np.isnan(arrival)
-            if held.any():
-                self._held_sq[held] += err[held] ** 2
-                self._held_count[held] += 1
-                self._held_max[held] = np.maximum(self._held_max[held], err[held])
-        self._final = float(err[finite].max()) if finite.any() else None
+        waiting = np.isnan(arrival)
+        reach = waiting & (np.nan_to_num(err, nan=np.inf) <= self.arrival_m)
+        newly = reach.any(axis=0)
+        first = np.argmax(reach, axis=0)  # the tick of a UAV's arrival in this block
+        arrival[newly] = t[first[newly]]
+        arrived = ~waiting | (newly & (np.arange(k)[:, None] >= first))
+        counted = finite & arrived & settled
+        if counted.any():
+            values = np.where(counted, err, 0.0)
+            self._sq = _in_order(self._sq, np.einsum("ij,ij->i", values, values))
+            self._count += int(counted.sum())
+            self._max = max(self._max, float(err[counted].max()))
+        held = finite & ~arrived & settled
+        if held.any():
+            squares = np.where(held, err, 0.0) ** 2
+            self._held_sq = np.cumsum(np.vstack([self._held_sq, squares]), axis=0)[-1]  # in tick order
+            self._held_count += held.sum(axis=0)
+            self._held_max = np.maximum(self._held_max, np.where(held, err, -np.inf).max(axis=0))
+        # what they were held for, before they arrived, does not count
+        self._held_sq[newly], self._held_count[newly], self._held_max[newly] = 0.0, 0, -np.inf
+        self._final = float(err[-1][finite[-1]].max()) if finite[-1].any() else None
 
-        if n >= 2 and int(covering.sum()) >= 2:
-            self._separation = min(self._separation, min_pairwise_distance(np.asarray(position)[covering]))
-        if n >= 2 and altitude is not None and phase is not None:
-            self._add_pairs(np.asarray(position), np.asarray(airborne, dtype=bool), np.asarray(altitude), phase)
-        for counts, value in ((self._airborne, float(np.sum(airborne))), (self._cover, float(covering.sum()))):
-            counts[0], counts[1], counts[2] = min(counts[0], value), max(counts[1], value), counts[2] + value
-        self._cost_sum += float(coverage_cost)
-        self._cost_last = float(coverage_cost)
-        if np.size(command_speed):
-            self._command_max = max(self._command_max, float(np.max(command_speed)))
-        self._outside += int(np.any(covering & ~np.asarray(inside, dtype=bool)))
-        if fence_out is not None and np.size(fence_out):
-            far = float(np.max(fence_out))
-            self._fence_ticks += far > 0.0
-            self._fence_max = max(self._fence_max, far)
-        if band_out is not None and np.size(band_out):
-            far = float(np.max(band_out))
-            self._band_ticks += far > 0.0
-            self._band_max = max(self._band_max, far)
-        up = np.asarray(soc, dtype=float)[np.asarray(airborne, dtype=bool)]
-        up = up[np.isfinite(up)]
-        if up.size:
-            self._low_soc = min(self._low_soc, float(up.min()))
+        if n >= 2:
+            self._separation = min(self._separation, _closest_covering(position, covering))
+        if n >= 2 and block.given[0]:
+            self._add_pairs(position, airborne, block.altitude[:k], block.phase[:k])
+        for counts, per in ((self._airborne, airborne.sum(axis=1)), (self._cover, covering.sum(axis=1))):
+            counts[0], counts[1] = min(counts[0], float(per.min())), max(counts[1], float(per.max()))
+            counts[2] += float(per.sum())
+        self._outside += int((covering & ~block.inside[:k]).any(axis=1).sum())
+        if n == 0:  # the rest are maxima over UAVs
+            return
+        self._command_max = max(self._command_max, _top(block.command_speed[:k]))
+        if block.given[1]:
+            self._fence_ticks += int((block.fence_out[:k].max(axis=1) > 0.0).sum())
+            self._fence_max = max(self._fence_max, _top(block.fence_out[:k]))
+        if block.given[2]:
+            self._band_ticks += int((block.band_out[:k].max(axis=1) > 0.0).sum())
+            self._band_max = max(self._band_max, _top(block.band_out[:k]))
+        soc = block.soc[:k]
+        self._low_soc = min(self._low_soc, float(np.where(airborne & np.isfinite(soc), soc, np.inf).min()))
 
     def _add_pairs(
-        self, position: NDArray[np.float64], airborne: NDArray[np.bool_], altitude: NDArray[np.float64], phase: Any
+        self,
+        position: NDArray[np.float64],
+        airborne: NDArray[np.bool_],
+        altitude: NDArray[np.float64],
+        phase: NDArray[np.int64],
     ) -> None:
-        """Every airborne pair within ALTITUDE_GAP_M of each other's altitude: its distance in the
-        plane, kept per pair of phases (the closest approach), and whether any is a breach."""
-        n = position.shape[0]
+        """Every airborne pair within ALTITUDE_GAP_M of each other's altitude, over (ticks, n)
+        rows: its distance in the plane, kept per pair of phases (the closest approach), and the
+        ticks with any a breach."""
+        ticks, n = airborne.shape
         if n not in PAIR_INDEX:
             PAIR_INDEX[n] = np.triu_indices(n, 1)
         a, b = PAIR_INDEX[n]
-        near = airborne[a] & airborne[b] & (np.abs(altitude[a] - altitude[b]) < ALTITUDE_GAP_M)
         if self._pair_best is None:
             self._pair_best = np.full((a.size, PHASES * PHASES if n <= MAX_PHASED_UAVS else 1), np.inf)
-        if not near.any():
-            return
-        a, b = a[near], b[near]
-        d = np.hypot(position[a, 0] - position[b, 0], position[a, 1] - position[b, 1])
-        phase = np.clip(np.asarray(phase, dtype=np.int64), 0, PHASES - 1)
-        combo = phase[a] * PHASES + phase[b] if self._pair_best.shape[1] > 1 else np.zeros(a.size, np.int64)
-        where = (np.flatnonzero(near), combo)  # each pair once: plain indexing, not ufunc.at
-        self._pair_best[where] = np.minimum(self._pair_best[where], d)
-        self._breach_ticks += bool((d < self.min_separation_m).any())
+        best, phased = self._pair_best, self._pair_best.shape[1] > 1
+        step = max(1, PAIR_CHUNK // a.size)
+        for lo in range(0, ticks, step):
+            up, alt = airborne[lo : lo + step], altitude[lo : lo + step]
+            near = up[:, a] & up[:, b] & (np.abs(alt[:, a] - alt[:, b]) < ALTITUDE_GAP_M)
+            row, pair = np.nonzero(near)
+            if not row.size:
+                continue
+            i, j, p = a[pair], b[pair], position[lo : lo + step]
+            d = np.hypot(p[row, i, 0] - p[row, j, 0], p[row, i, 1] - p[row, j, 1])
+            if phased:
+                codes = np.clip(phase[lo : lo + step], 0, PHASES - 1)
+                combo = codes[row, i] * PHASES + codes[row, j]
+            else:
+                combo = np.zeros(pair.size, np.int64)
+            np.minimum.at(best, (pair, combo), d)  # a NaN distance sticks, as np.minimum has it
+            self._breach_ticks += np.unique(row[d < self.min_separation_m]).size
 
     def separation(self, ids: list[str] | None = None) -> dict[str, Any]:
         """The summary's ``separation``: the closest approach of every pair of airborne UAVs in
         every pair of phases they met in (within ALTITUDE_GAP_M of altitude), and the ticks with a
         pair closer than ``min_separation_m``."""
+        self._fold()
         out: dict[str, Any] = {
             "min_separation_m": self.min_separation_m,
             "altitude_gap_m": ALTITUDE_GAP_M,
@@ -274,6 +392,7 @@ class RunMetrics:
         UAV was outside its polygon or its altitude band."""
         if described is None:
             return None
+        self._fold()
         return {
             **described,
             "time_outside_s": round(self._fence_ticks * self.dt, 6),
@@ -285,6 +404,7 @@ class RunMetrics:
     def summary(self, **meta: Any) -> dict[str, Any]:
         """The CONTRACT.md summary; ``meta`` supplies mode, controller, uavs, events, rrd, wall
         time, and the loop's pacing (late_ticks, skipped_ticks)."""
+        self._fold()
         ticks = self.ticks
         sq, count, largest = self._sq, self._count, self._max
         if ticks and self._held_count is not None and self._held_sq is not None and self._held_max is not None:

@@ -372,7 +372,7 @@ class VehiclePlant:
             self.set_law(i, Law.GROUND)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _profile_steps(
     rows, h, law_of, position, target_alt, tracking, track_p, track_v, on_ground, velocity,
     ground_velocity, lean_request, touched_down, v_in, vz_in, surfaces, wind, numbers, state, clock,

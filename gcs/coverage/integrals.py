@@ -113,7 +113,7 @@ def standard_moments(
     return StandardMoments(mass, first, second)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cdf_difference(a: float, b: float) -> float:
     """Phi(b) - Phi(a) for a <= b without cancellation: normal_cdf_difference for one edge."""
     if a + b < 0.0:
@@ -121,7 +121,7 @@ def _cdf_difference(a: float, b: float) -> float:
     return 0.5 * (math.erfc(a / _SQRT2) - math.erfc(b / _SQRT2))
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _moments_kernel(a, b, owner, right, n):
     """standard_moments' arithmetic, one edge at a time (the module docstring's formulas), compiled:
     at the paper's n = 8 a cell's edges are a few dozen, where numpy's per-call cost dominates."""

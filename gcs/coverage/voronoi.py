@@ -339,7 +339,7 @@ def _assembled(
     return Tessellation(sites, edge_a, edge_b, edge_owner, va + origin, vb + origin, v_left, v_right, pa.shape[0])
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _small_tessellation(sites, ra, re):
     """_tessellate's every-pair path, compiled (small fleets: numpy's per-call cost would dominate).
 
@@ -459,7 +459,7 @@ def _small_tessellation(sites, ra, re):
     return pa[:e], pb[:e], owner[:e], va[:v], vb[:v], left[:v], right[:v]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _inside(x, y, ra, re):
     """Strictly inside the rings (even-odd rule over all their edges): on an edge is outside."""
     inside = False
