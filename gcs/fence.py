@@ -17,8 +17,10 @@ with the buffered cells' faces in one quadratic programme (gcs.separation).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import NDArray
@@ -90,6 +92,13 @@ def fence_walls(
     none = np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
     if stop_points.shape[0] == 0 or shape.a.shape[0] == 0:
         return none
+    if shape.tree is None:  # every point against every segment, compiled: the same rules as below
+        return _dense_walls(
+            np.ascontiguousarray(stop_points, dtype=np.float64),
+            shape.a,
+            shape.b,
+            np.ascontiguousarray(np.broadcast_to(reach, stop_points.shape[:1]), dtype=np.float64),
+        )
     # Most ticks nobody is near the fence: two vectorised calls say so.
     nearest = shapely.distance(shape.boundary, shapely.points(stop_points))
     # On the boundary counts as inside: held by every edge within reach, those it is on included.
@@ -129,3 +138,57 @@ def outside_band(altitude: NDArray[np.float64], low: float, high: float) -> NDAr
     """How far each altitude is outside [low, high], m (0 within)."""
     altitude = np.asarray(altitude, dtype=float)
     return np.maximum(low - altitude, 0.0) + np.maximum(altitude - high, 0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_on_segment(x, y, ax, ay, bx, by):  # the nearest point q of a -> b to (x, y): (qx - x, qy - y)
+    ex, ey = bx - ax, by - ay
+    along = min(1.0, max(0.0, ((x - ax) * ex + (y - ay) * ey) / max(ex * ex + ey * ey, 1e-18)))
+    return ax + along * ex - x, ay + along * ey - y
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense_walls(points, a, b, reach):
+    """fence_walls for a fence of few segments: each point's nearest distance to the boundary and
+    whether it is inside (even-odd over the rings' edges; on the boundary counts as inside), then
+    the walls within reach (inside) or the nearest (outside), in two passes (count, fill)."""
+    m, count = points.shape[0], a.shape[0]
+    nearest = np.full(m, np.inf)
+    inside = np.zeros(m, np.bool_)
+    for i in range(m):
+        x, y = points[i, 0], points[i, 1]
+        crossings = False
+        for k in range(count):
+            gx, gy = _nearest_on_segment(x, y, a[k, 0], a[k, 1], b[k, 0], b[k, 1])
+            nearest[i] = min(nearest[i], math.hypot(gx, gy))
+            spans = (a[k, 1] > y) != (b[k, 1] > y)
+            if spans and x < a[k, 0] + (y - a[k, 1]) * (b[k, 0] - a[k, 0]) / (b[k, 1] - a[k, 1]):
+                crossings = not crossings
+        inside[i] = crossings or nearest[i] < ON_BOUNDARY_M
+    rows = np.empty(0, np.int64)
+    normal = np.empty((0, 2))
+    distance = np.empty(0)
+    for fill in range(2):
+        w = 0
+        for i in range(m):
+            if inside[i] and nearest[i] > reach[i]:
+                continue
+            x, y = points[i, 0], points[i, 1]
+            for k in range(count):
+                gx, gy = _nearest_on_segment(x, y, a[k, 0], a[k, 1], b[k, 0], b[k, 1])
+                d = math.hypot(gx, gy)
+                if not (d <= reach[i] if inside[i] else d <= nearest[i] + ON_BOUNDARY_M):
+                    continue
+                if fill:
+                    sign = 1.0 if inside[i] else -1.0  # outside: the way out is from q to the point
+                    rows[w] = i
+                    if d < ON_BOUNDARY_M:  # on the boundary: the direction to q means nothing, the edge's does
+                        ex, ey = b[k, 0] - a[k, 0], b[k, 1] - a[k, 1]
+                        norm = math.hypot(ex, ey)
+                        normal[w, 0], normal[w, 1], distance[w] = ey / norm, -ex / norm, 0.0
+                    else:
+                        normal[w, 0], normal[w, 1], distance[w] = sign * gx / d, sign * gy / d, sign * d
+                w += 1
+        if not fill:
+            rows, normal, distance = np.empty(w, np.int64), np.empty((w, 2)), np.empty(w)
+    return rows, normal, distance

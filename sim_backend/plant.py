@@ -52,8 +52,6 @@ class _Loop:
     """One row's profile numbers, as plain floats (its velocity loop's state is in the plant's arrays)."""
 
     __slots__ = (
-        "_numbers",
-        "_numbers_h",
         "accel",
         "accel_z",
         "climb",
@@ -87,22 +85,17 @@ class _Loop:
         self.land_speed, self.land_alt = p.land_speed, p.land_alt_low
         self.land_lean, self.land_trigger = p.land_lean_accel, p.land_trigger_s
         self.land_brake_delay, self.land_spool = p.land_brake_delay_s, p.land_spool_s
-        self._numbers_h, self._numbers = -1.0, ()
 
-    def numbers(self, h: float) -> tuple:
-        """The numbers the per-row loop reads, for steps of h (cached: h rarely changes)."""
-        if self._numbers_h != h:
-            linear = self.jerk / (self.gain * self.gain) if self.shaped else 0.0  # sqrt_controller's
-            pos_linear = self.accel / (self.pos_p * self.pos_p) if self.pos_p > 0 else 0.0
-            alpha = min(1.0, h / self.tau) if self.tau > 0 else 1.0
-            self._numbers = (
-                self.shaped, self.accel, self.jerk, self.gain, self.max_speed, linear, self.pos_p, pos_linear,
-                self.vel_p, self.vel_i * h, self.lean, self.drag, alpha, self.jerk * h, self.max_speed < math.inf,
-                self.climb, self.descent, self.land_speed, self.land_alt, self.land_lean, self.land_trigger - 1e-9,
-                self.land_spool, self.accel_z * h, self.land_brake_delay,
-            )  # fmt: skip
-            self._numbers_h = h
-        return self._numbers
+    def numbers(self) -> tuple:
+        """The numbers the per-row loop reads (``_profile_steps`` scales the rates by its step h)."""
+        linear = self.jerk / (self.gain * self.gain) if self.shaped else 0.0  # sqrt_controller's
+        pos_linear = self.accel / (self.pos_p * self.pos_p) if self.pos_p > 0 else 0.0
+        return (
+            self.shaped, self.accel, self.jerk, self.gain, self.max_speed, linear, self.pos_p, pos_linear,
+            self.vel_p, self.vel_i, self.lean, self.drag, self.tau, self.max_speed < math.inf,
+            self.climb, self.descent, self.land_speed, self.land_alt, self.land_lean, self.land_trigger - 1e-9,
+            self.land_spool, self.accel_z, self.land_brake_delay,
+        )  # fmt: skip
 
 
 # A row's velocity loop state (complex x + iy, VehiclePlant._state): the shaper's velocity and
@@ -151,7 +144,7 @@ class VehiclePlant:
         self._state = np.zeros((n, 11), dtype=np.complex128)
         self._clock = np.zeros((n, 3))
         self._state[:, _P_REF] = self._state[:, _P_OWN] = self.position[:, 0] + 1j * self.position[:, 1]
-        self._numbers_h, self._numbers = -1.0, np.zeros((n, 24))
+        self._numbers = np.array([loop.numbers() for loop in self._loops], dtype=np.float64).reshape(n, 23)
         self._uncapped = bool(np.isinf(self._max_speed).all())
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
@@ -159,7 +152,7 @@ class VehiclePlant:
         self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
         self._track_p = np.zeros(n, dtype=complex)
         self._track_v = np.zeros(n, dtype=complex)
-        self._pending: dict[int, deque[tuple[float, NDArray[np.float64]]]] = {}
+        self._pending: dict[int, deque[tuple[float, tuple[float, float, float]]]] = {}
 
     @property
     def n(self) -> int:
@@ -174,9 +167,8 @@ class VehiclePlant:
             sp[0], sp[1] = velocity_enu[0], velocity_enu[1]
             sp[2] = velocity_enu[2] if len(velocity_enu) > 2 else 0.0
             return
-        v = np.zeros(3)
-        given = np.asarray(velocity_enu, dtype=float).ravel()
-        v[: given.shape[0]] = given
+        vz = float(velocity_enu[2]) if len(velocity_enu) > 2 else 0.0
+        v = (float(velocity_enu[0]), float(velocity_enu[1]), vz)
         self._pending.setdefault(i, deque()).append((now + self._loops[i].delay, v))
 
     def clear_setpoint(self, i: int) -> None:
@@ -324,9 +316,6 @@ class VehiclePlant:
         steps = max(1, math.ceil(dt * self.physics_hz - 1e-9))
         h = dt / steps
         wind = np.asarray(self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)]), dtype=np.complex128)
-        if self._numbers_h != h:
-            self._numbers = np.array([loop.numbers(h) for loop in self._loops], dtype=np.float64)
-            self._numbers_h = h
         # The setpoint in effect at each step: delayed ones fall due at the step they are due.
         held = self.setpoint[rows]
         v_in = np.repeat((held[:, 0] + 1j * held[:, 1])[:, None], steps, axis=1)
@@ -384,11 +373,12 @@ def _profile_steps(
     for k in range(rows.size):
         i = rows[k]
         law = law_of[i]
-        row = numbers[i]  # the profile's numbers for steps of h (_Loop.numbers)
+        row = numbers[i]  # the profile's numbers (_Loop.numbers); rates times the step h
         shaped, accel, jerk, gain, max_speed, shaper_linear = row[0], row[1], row[2], row[3], row[4], row[5]
-        pos_p, pos_linear, vel_p, i_step, lean, drag, alpha = row[6], row[7], row[8], row[9], row[10], row[11], row[12]
-        jerk_step, capped, climb, descent, land_speed, land_alt = row[13], row[14], row[15], row[16], row[17], row[18]
-        land_lean, land_trigger, spool, accel_z_step, brake_delay = row[19], row[20], row[21], row[22], row[23]
+        pos_p, pos_linear, vel_p, i_step, lean, drag = row[6], row[7], row[8], row[9] * h, row[10], row[11]
+        alpha = min(1.0, h / row[12]) if row[12] > 0 else 1.0  # the tilt's lag over one step
+        jerk_step, capped, climb, descent, land_speed, land_alt = jerk * h, row[13], row[14], row[15], row[16], row[17]
+        land_lean, land_trigger, spool, accel_z_step, brake_delay = row[18], row[19], row[20], row[21] * h, row[22]
         vd, ad, p_ref, p_own = state[i, _VD], state[i, _AD], state[i, _P_REF], state[i, _P_OWN]
         integral, thrust, v, limit = state[i, _INTEGRAL], state[i, _THRUST], state[i, _V], state[i, _LIMIT]
         last_pos_err, last_v_err, land_v0 = state[i, _LAST_POS], state[i, _LAST_V], state[i, _LAND_V0]

@@ -256,14 +256,16 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
         empty = np.zeros((0, 2))
         none = np.zeros(0, dtype=np.intp)
         return Tessellation(sites, empty, empty, none, empty, empty, none, none, 0)
+    if n <= ALL_PAIRS_MAX:  # small fleets: one compiled pass
+        edge_a, edge_b, owner, va, vb, v_left, v_right, pieces = _small_cells(
+            np.ascontiguousarray(sites, dtype=np.float64), np.ascontiguousarray(ra), np.ascontiguousarray(rb)
+        )
+        return Tessellation(sites, edge_a, edge_b, owner, va, vb, v_left, v_right, pieces)
     # Work relative to a local origin: bisector arithmetic loses digits far from (0, 0).
     origin = ra.mean(axis=0)
     local = sites - origin
     ra = ra - origin
     re = rb - origin - ra
-    if n <= ALL_PAIRS_MAX:  # small fleets: one compiled pass
-        pa, pb, owner, va, vb, v_left, v_right = _small_tessellation(local, ra, re)
-        return _assembled(sites, origin, pa, pb, owner, va, vb, v_left, v_right)
     va = vb = np.zeros((0, 2))
     v_left = v_right = np.zeros(0, dtype=np.intp)
     crossings = None
@@ -337,6 +339,28 @@ def _assembled(
     edge_b = np.concatenate([pb, vb, va]) + origin
     edge_owner = np.concatenate([owner, v_left, v_right])
     return Tessellation(sites, edge_a, edge_b, edge_owner, va + origin, vb + origin, v_left, v_right, pa.shape[0])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _small_cells(sites, ra, rb):
+    """``_small_tessellation`` in the region's own frame, relative to a local origin (bisector
+    arithmetic loses digits far from (0, 0)), and assembled as a Tessellation's arrays: the region
+    pieces, then each Voronoi edge once for the cell on its left and once reversed for the other."""
+    origin = np.zeros(2)
+    for r in range(ra.shape[0]):
+        origin += ra[r]
+    origin /= ra.shape[0]
+    local = sites - origin
+    a = ra - origin
+    pa, pb, owner, va, vb, left, right = _small_tessellation(local, a, rb - origin - a)
+    p, v = pa.shape[0], va.shape[0]
+    edge_a = np.empty((p + 2 * v, 2))
+    edge_b = np.empty((p + 2 * v, 2))
+    edge_owner = np.empty(p + 2 * v, np.int64)
+    edge_a[:p], edge_b[:p], edge_owner[:p] = pa + origin, pb + origin, owner
+    edge_a[p : p + v], edge_b[p : p + v], edge_owner[p : p + v] = va + origin, vb + origin, left
+    edge_a[p + v :], edge_b[p + v :], edge_owner[p + v :] = vb + origin, va + origin, right
+    return edge_a, edge_b, edge_owner, va + origin, vb + origin, left, right, p
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
