@@ -231,10 +231,11 @@ class Recorder:
     ``add_tick`` (the control loop) only appends to a buffer and hands it to the writer every
     ``flush_every`` ticks (or ``flush_interval`` of mission time, whichever comes first).
     A buffer that finds the queue full is dropped whole and counted (``dropped_ticks``): a loop
-    paced by the wall clock must not wait. ``wait_for_writer``: the loop waits instead, as where
-    time is simulated (waiting costs only wall time there): each buffer it hands over waits until
-    the one before it is written, so the writer writes one batch while the loop fills the next;
-    nothing is dropped, and a ``kill -9`` loses no more than the buffer and the batch in writing.
+    paced by the wall clock must not wait. ``wait_for_writer``: the loop waits instead until each
+    buffer is written, as where time is simulated: waiting costs only wall time there, nothing is
+    dropped, and a ``kill -9`` loses no more than the buffer. (Writing while the loop runs costs
+    more: on this machine's two cores the threads slow each other down, measured in
+    docs/performance.md.)
     After ``__init__`` only the writer thread uses the stream, until ``close`` has joined it: rerun
     orders what one thread sends, not what two threads send."""
 
@@ -276,7 +277,6 @@ class Recorder:
         self.footer_warning: str | None = None  # why close() could not add the file's footer, if so
         self._last_t = 0.0
         self._queue: queue.Queue[_Buffer | None] = queue.Queue(maxsize=max(1, queue_batches))
-        self._in_flight: threading.Event | None = None  # wait_for_writer: the batch being written
         self._error: BaseException | None = None  # the writer's first failure, raised by close()
         self._unwritten = 0  # ticks the writer could not write (at its failure and after it)
         # Ticks arrive as whole columns every flush, so the batcher has nothing to gather: it only
@@ -373,14 +373,8 @@ class Recorder:
             self.dropped_batches += 1
             self.dropped_ticks += len(buf.records)
             return
-        if buf.written is None:
-            return
-        # The writer writes this batch while the loop fills the next, which waits for it: a
-        # kill -9 loses at most the buffer and the batch being written. (A writer stuck that
-        # long: close() says so.)
-        previous, self._in_flight = self._in_flight, buf.written
-        if previous is not None:
-            previous.wait(timeout=max(0.0, deadline - time.monotonic()))
+        if buf.written is not None:  # a writer stuck that long: close() says so
+            buf.written.wait(timeout=max(0.0, deadline - time.monotonic()))
 
     def _write_loop(self) -> None:
         """The writer thread: each queued buffer to columns, to the stream, to the file."""
