@@ -59,6 +59,8 @@ def saturated_direction(u: NDArray[np.float64], u_sent: NDArray[np.float64]) -> 
 def frozen_along(step: NDArray[np.float64], n: NDArray[np.float64], psi: NDArray[np.float64]) -> NDArray[np.float64]:
     """A step of d_hat (m, N, 2) without its component along each row's unit n (m, 2; 0: none),
     where that component would push the command further along n (deeper into saturation)."""
+    if not n.any():  # no wall this tick (most ticks): nothing to freeze
+        return step
     along = np.einsum("mjk,mk->mj", step, n)
     deeper = -(along @ psi) > 0.0  # u = -psi . d_hat - ...: the step's effect on u . n
     return step - (deeper[:, None] * along)[:, :, None] * n[:, None, :]
