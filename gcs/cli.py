@@ -188,7 +188,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     result = run_tune(args.file, trials=args.trials, workers=args.workers, scheduler=args.scheduler)
     held = f"{result.held_out:.4g}" if result.held_out is not None else "none"
     base = f"{result.held_out_base:.4g}" if result.held_out_base is not None else "none"
-    print(f"best {result.best} = {result.best_value:.4g}; on the held-out floods {held} (the base's gains: {base})")
+    same = f"{result.reference_value:.4g}" if result.reference_value is not None else "none"
+    print(
+        f"best {result.best} = {result.best_value:.4g} (the reference: {same}); on the held-out floods {held}"
+        f" (the reference: {base})"
+    )
     print(f"wrote {result.out}")
     return EXIT_OK
 

@@ -159,7 +159,7 @@ class FleetManager:
         # The velocity response's pulse g_m = tail_(m-1) - tail_m (tail_(-1) = 1), per UAV: fixed.
         self._pulse = (
             np.concatenate([np.ones((n, 1)), self.tail], axis=1) - np.concatenate([self.tail, np.zeros((n, 1))], axis=1)
-        )[:, : self._sent.shape[1], None]
+        )[:, None, : self._sent.shape[1]]
         self.separation_limited = 0  # ticks x UAVs whose command the buffered cells changed
         self._breaching: set[tuple[int, int]] = set()  # pairs closer than the separation now
         self.fence = fence
@@ -470,7 +470,7 @@ class FleetManager:
     def _predicted_velocity(self, rows: NDArray[np.intp]) -> NDArray[np.float64]:
         """The velocity each UAV's response makes of the setpoints sent (sum_m g_m u_(k-m), with
         g_m = tail_(m-1) - tail_m): what it flies now were nothing else moving it."""
-        return (self._pulse[rows] * self._sent[rows]).sum(axis=1)
+        return (self._pulse @ self._sent)[rows, 0, :]  # every UAV's at once: a batched dot product
 
     def _path_clear(
         self,

@@ -64,6 +64,9 @@ class TuneSpec(BaseModel):
     out: str = "best.yaml"
     time_limit_s: float = Field(default=600.0, gt=0)
     sampler_seed: int = 0
+    # The gains the best is compared with, on the tuning floods and the held-out ones (keys of
+    # params; what is left out keeps the base file's value): hand-tuned ones, say.
+    reference: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _apart(self) -> TuneSpec:
@@ -72,6 +75,9 @@ class TuneSpec(BaseModel):
         for key in self.params:
             if key in self.set:
                 raise ValueError(f"{key} is both tuned and in set")
+        for key in self.reference:
+            if key not in self.params:
+                raise ValueError(f"reference: {key} is not one of params")
         return self
 
 
@@ -124,8 +130,9 @@ class TuneResult:
     trials_run: int
     trials_total: int
     held_out: float | None
-    held_out_base: float | None
+    held_out_base: float | None  # the reference's (or the base file's own gains) on the held-out floods
     out: Path
+    reference_value: float | None = None  # the reference on the tuning floods
 
 
 def _configs(base: Path, common: dict[str, Any], values: dict[str, Any], seeds: Sequence[int]) -> list[FleetConfig]:
@@ -178,10 +185,12 @@ def run_tune(
         parallel = max(1, len(client.scheduler_info()["workers"]))
         ran = _optimise(client, study, spec, base, todo, parallel, out)
         best = study.best_trial if any(t.state.name == "COMPLETE" for t in study.trials) else None
-        held = held_base = None
+        held = held_base = reference = None
+        if best is not None:
+            reference = _evaluate(client, spec, base, spec.reference, spec.seeds)
         if best is not None and spec.held_out:
             held = _evaluate(client, spec, base, best.params, spec.held_out)
-            held_base = _evaluate(client, spec, base, {}, spec.held_out)
+            held_base = _evaluate(client, spec, base, spec.reference, spec.held_out)
     finally:
         if own_cluster is not None:
             client.close()
@@ -189,8 +198,8 @@ def run_tune(
     if best is None:
         raise ConfigError(str(path), None, f"no trial gave a value of {spec.objective} (see the trials' errors)")
     target = (path.parent / spec.out).resolve()
-    _write_best(target, spec, best.params, best.value, held, held_base)
-    return TuneResult(dict(best.params), float(best.value), ran, total, held, held_base, target)
+    _write_best(target, spec, best.params, best.value, held, held_base, reference)
+    return TuneResult(dict(best.params), float(best.value), ran, total, held, held_base, target, reference)
 
 
 def _optimise(client: Any, study: Any, spec: TuneSpec, base: Path, todo: int, parallel: int, out: TextIO) -> int:
@@ -267,14 +276,23 @@ def _evaluate(client: Any, spec: TuneSpec, base: Path, values: dict[str, Any], s
 
 
 def _write_best(
-    target: Path, spec: TuneSpec, params: dict[str, Any], value: float, held: float | None, held_base: float | None
+    target: Path,
+    spec: TuneSpec,
+    params: dict[str, Any],
+    value: float,
+    held: float | None,
+    held_base: float | None,
+    reference: float | None = None,
 ) -> None:
+    against = f"the reference {spec.reference}" if spec.reference else "the base file's own gains"
     lines = [
         f"# gcs tune: the best of the study, {spec.objective} = {value:.6g} over floods {spec.seeds}",
     ]
+    if reference is not None:
+        lines.append(f"# {against} on the same floods: {reference:.6g}")
     if held is not None:
         base_text = f"{held_base:.6g}" if held_base is not None else "none (a run failed)"
-        lines.append(f"# held-out floods {spec.held_out}: {held:.6g} (the base file's own gains: {base_text})")
+        lines.append(f"# held-out floods {spec.held_out}: {held:.6g} ({against}: {base_text})")
     lines.append(f"# with {spec.base} and set {spec.set}; merge into a fleet file, or pass each as --set")
     text = "\n".join(lines) + "\n" + yaml.safe_dump(fragment(params), sort_keys=False)
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -52,6 +52,7 @@ def test_the_best_gains_as_a_fleet_file_fragment():
         {"params": {"controller.k": {"low": 5, "high": 1}}},
         {"params": {}},
         {"set": {"controller.k": 3}},
+        {"reference": {"controller.kind": "fatii"}},  # compared on a key that is not tuned
     ],
 )
 def test_a_bad_tune_file_is_one_clear_error(tmp_path, changes):
@@ -68,7 +69,7 @@ def test_a_tuned_key_the_fleet_file_does_not_have_is_refused_before_anything_run
 def test_a_small_study_runs_on_dask_and_resumes_from_its_storage(tmp_path):
     from distributed import Client, LocalCluster
 
-    path = tune_file(tmp_path)
+    path = tune_file(tmp_path, reference={"controller.k": 4.0})
     with (
         LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
         Client(cluster) as client,
@@ -80,6 +81,9 @@ def test_a_small_study_runs_on_dask_and_resumes_from_its_storage(tmp_path):
     assert "4 trials, 3 in tune.db already, 1 to run" in said.getvalue()
     assert 2.0 <= again.best["controller.k"] <= 60.0 and again.best_value <= first.best_value
     assert again.held_out is not None and again.held_out_base is not None  # said, on floods never tuned on
-    best = yaml.safe_load((tmp_path / "best.yaml").read_text())
+    assert again.reference_value is not None and again.reference_value > 0.0  # k = 4 on the tuning floods
+    text = (tmp_path / "best.yaml").read_text()
+    assert "# the reference {'controller.k': 4.0} on the same floods:" in text
+    best = yaml.safe_load(text)
     assert best == {"controller": {"k": again.best["controller.k"]}}
     assert (tmp_path / "tune.db").exists()

@@ -121,7 +121,7 @@ def displacement(pulse: NDArray[np.float64], history: NDArray[np.float64], dt: f
 def pending(tail: NDArray[np.float64], history: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
     """Delta = dt sum_{m >= 1} tail_m u_{k-m}: the displacement still to come of setpoints sent,
     after the tick of the latest (history[:, 0]). tail (m, L - 1), history (m, L, 2)."""
-    return dt * np.einsum("ml,mlk->mk", tail, history[:, : tail.shape[1]])
+    return dt * (tail[:, None, :] @ history[:, : tail.shape[1]])[:, 0, :]  # batched dot products
 
 
 @dataclass(frozen=True)
