@@ -87,3 +87,13 @@ def test_a_small_study_runs_on_dask_and_resumes_from_its_storage(tmp_path):
     best = yaml.safe_load(text)
     assert best == {"controller": {"k": again.best["controller.k"]}}
     assert (tmp_path / "tune.db").exists()
+
+
+def test_the_shipped_tune_files_are_valid():
+    """The tune files of examples/tune/ (docs/sweeps.md's results) load, and their base files exist."""
+    shipped = sorted((ROOT / "examples" / "tune").glob("*.yaml"))
+    assert shipped
+    for path in shipped:
+        spec = load_tune(path)
+        assert (path.parent / spec.base).is_file(), path
+        assert spec.reference and set(spec.reference) <= set(spec.params)
