@@ -11,8 +11,10 @@ corner, never the half-planes of both its edges. A stopping point outside has on
 nearest point on the boundary, at d = -|q - s| < 0: the held command takes it back in (the
 shortfall made up over gcs.separation.PART_S), which is how a UAV outside is brought back.
 
-Pure functions over numpy arrays and shapely geometry; the fleet manager applies the walls
-with the buffered cells' faces in one quadratic programme (gcs.separation).
+Pure functions over numpy arrays and shapely geometry (a fence of up to DENSE_SEGMENTS segments
+in one compiled pass, ``_dense_walls``; a larger one through a tree of its segments); the fleet
+manager applies the walls with the buffered cells' faces in one quadratic programme
+(gcs.separation).
 """
 
 from __future__ import annotations

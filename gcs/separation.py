@@ -22,8 +22,9 @@ command is the one closest to what the controller asked for that meets all its f
 (a two-dimensional quadratic programme, solved exactly: the vertex or edge projection nearest
 the wanted command); faces further than a stop from full speed cannot bind and are left out.
 
-Pure functions over numpy arrays; the fleet manager calls ``limit_to_buffered_cells`` after its
-controller (docs/safety.md).
+Pure functions over numpy arrays; each call's faces and programmes are one pass compiled with
+numba (``_held_in_cells``: at a few UAVs, numpy's per-call cost was most of it). The fleet
+manager calls ``limit_to_buffered_cells`` after its controller (docs/safety.md).
 """
 
 from __future__ import annotations
