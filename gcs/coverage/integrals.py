@@ -36,7 +36,6 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import erfc
 
 # Gauss-Legendre pieces: at most this long (in sigma), with this many nodes. The far integrand
 # exp(-r^2/2)/r^2 has poles at t = +-i h with |h| >= NEAR_RADIUS, so pieces of length 1 converge
@@ -67,16 +66,8 @@ def normal_pdf(t: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def normal_cdf_difference(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Phi(b) - Phi(a) for a <= b, without cancellation in the tails.
-
-    Intervals lying mostly left of the mean are mirrored (Phi(b) - Phi(a) = Phi(-a) - Phi(-b)),
-    so that a + b >= 0; then 0.5 (erfc(a / sqrt 2) - erfc(b / sqrt 2)) is a difference of upper
-    tails (a >= 0) or of two numbers on either side of 1 (a < 0 < b): neither cancels.
-    """
-    mirror = a + b < 0.0
-    lo = np.where(mirror, -b, a)
-    hi = np.where(mirror, -a, b)
-    return 0.5 * (erfc(lo / _SQRT2) - erfc(hi / _SQRT2))
+    """Phi(b) - Phi(a) for a <= b, elementwise, without cancellation in the tails (``_cdf_difference``)."""
+    return _cdf_differences(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
 
 
 def edge_geometry(
@@ -115,10 +106,20 @@ def standard_moments(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cdf_difference(a: float, b: float) -> float:
-    """Phi(b) - Phi(a) for a <= b without cancellation: normal_cdf_difference for one edge."""
+    """Phi(b) - Phi(a) for a <= b, without cancellation in the tails.
+
+    Intervals lying mostly left of the mean are mirrored (Phi(b) - Phi(a) = Phi(-a) - Phi(-b)),
+    so that a + b >= 0; then 0.5 (erfc(a / sqrt 2) - erfc(b / sqrt 2)) is a difference of upper
+    tails (a >= 0) or of two numbers on either side of 1 (a < 0 < b): neither cancels.
+    """
     if a + b < 0.0:
         a, b = -b, -a
     return 0.5 * (math.erfc(a / _SQRT2) - math.erfc(b / _SQRT2))
+
+
+@numba.vectorize(cache=True)
+def _cdf_differences(a, b):
+    return _cdf_difference(a, b)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
