@@ -4,8 +4,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
+
+
+@numba.njit(cache=True, nogil=True)
+def fourier_psi(
+    w: NDArray[np.float64], is_cos: NDArray[np.bool_], amplitude: float, t: float, derivative: bool
+) -> NDArray[np.float64]:
+    """psi_j(t) of eq. (7), or its derivative, for harmonics ``w`` (rad/s, 0: the constant) and
+    whether each function is a cosine. Compiled: the controllers ask for it every tick."""
+    psi = np.empty(w.shape[0])
+    for j in range(w.shape[0]):
+        phase = w[j] * t
+        if derivative:
+            psi[j] = amplitude * w[j] * (-np.sin(phase) if is_cos[j] else np.cos(phase))
+        else:
+            psi[j] = amplitude * (np.cos(phase) if is_cos[j] else np.sin(phase))
+    return psi
 
 
 @dataclass(frozen=True)
@@ -31,7 +48,7 @@ class FourierBasis:
             raise ValueError("the basis period must be positive")
         # Function j >= 1 is the cos (odd j) or sin (even j) of harmonic (j + 1) // 2.
         j = np.arange(self.n)
-        object.__setattr__(self, "_w", (j + 1) // 2 * self.omega)
+        object.__setattr__(self, "_w", ((j + 1) // 2 * self.omega).astype(float))
         object.__setattr__(self, "_is_cos", (j % 2 == 1) | (j == 0))
 
     @property
@@ -40,8 +57,7 @@ class FourierBasis:
 
     def psi(self, t: float) -> NDArray[np.float64]:
         """psi_j(t), j = 1..n, as an (n,) array (psi_1 = cos(0) = 1)."""
-        phase = self._w * t
-        return self.amplitude * np.where(self._is_cos, np.cos(phase), np.sin(phase))
+        return fourier_psi(self._w, self._is_cos, self.amplitude, float(t), False)
 
     @property
     def harmonics(self) -> NDArray[np.float64]:
@@ -67,5 +83,4 @@ class FourierBasis:
 
     def psi_dot(self, t: float) -> NDArray[np.float64]:
         """d psi_j / dt at t, as an (n,) array."""
-        phase = self._w * t
-        return (self.amplitude * self._w) * np.where(self._is_cos, -np.sin(phase), np.cos(phase))
+        return fourier_psi(self._w, self._is_cos, self.amplitude, float(t), True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,24 +20,45 @@ from gcs.control.saturation import saturate
 SATURATION_TOL = 1e-9  # relative: a command cut by less than this is not saturated
 
 
+# The equations are compiled (numba): a tick of FATII was about 25 numpy calls on arrays of a few
+# UAVs, whose fixed costs were all of it (80 us of a 0.8 ms tick on the arducopter profile). Each
+# equation is written once, here, and ``_fatii_update`` (the controller's tick) calls them.
+
+
+@numba.njit(cache=True, nogil=True)
 def fatii_gain(k: float, mass: NDArray[np.float64]) -> NDArray[np.float64]:
     """k_i = k + m_i / 4, the gain that makes V_dot negative semi-definite (Theorem 1)."""
-    return k + np.asarray(mass, dtype=float) / 4.0
+    return k + mass / 4.0
 
 
+@numba.njit(cache=True, nogil=True)
 def fatii_beta(e: NDArray[np.float64], psi: NDArray[np.float64]) -> NDArray[np.float64]:
     """beta_ij = e_i psi_j, eq. (11) third line; shape (m, N, 2)."""
-    return e[:, None, :] * psi[None, :, None]
+    beta = np.empty((e.shape[0], psi.shape[0], 2))
+    for i in range(e.shape[0]):
+        for j in range(psi.shape[0]):
+            beta[i, j, 0] = e[i, 0] * psi[j]
+            beta[i, j, 1] = e[i, 1] * psi[j]
+    return beta
 
 
+@numba.njit(cache=True, nogil=True)
 def fatii_command(
     e: NDArray[np.float64], d_hat: NDArray[np.float64], psi: NDArray[np.float64], k_i: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """u_i = -k_i e_i - sum_j (d_hat_ij + beta_ij) psi_j(t), eq. (11) first line."""
-    estimate = np.matmul(psi, d_hat + fatii_beta(e, psi))  # sum over j, per UAV: (m, 2)
-    return -k_i[:, None] * e - estimate
+    beta = fatii_beta(e, psi)
+    u = np.empty((e.shape[0], 2))
+    for i in range(e.shape[0]):
+        for axis in range(2):
+            estimate = 0.0  # sum over j
+            for j in range(psi.shape[0]):
+                estimate += (d_hat[i, j, axis] + beta[i, j, axis]) * psi[j]
+            u[i, axis] = -k_i[i] * e[i, axis] - estimate
+    return u
 
 
+@numba.njit(cache=True, nogil=True)
 def fatii_adaptation(
     e: NDArray[np.float64],
     c_dot: NDArray[np.float64],
@@ -45,25 +67,97 @@ def fatii_adaptation(
     k_i: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """d_hat_ij' = -e_i psi_j'(t) + (k_i e_i + c_dot_i) psi_j(t), eq. (11) second line."""
-    return -e[:, None, :] * psi_dot[None, :, None] + (k_i[:, None] * e + c_dot)[:, None, :] * psi[None, :, None]
+    rate = np.empty((e.shape[0], psi.shape[0], 2))
+    for i in range(e.shape[0]):
+        for j in range(psi.shape[0]):
+            for axis in range(2):
+                rate[i, j, axis] = -e[i, axis] * psi_dot[j] + (k_i[i] * e[i, axis] + c_dot[i, axis]) * psi[j]
+    return rate
 
 
+@numba.njit(cache=True, nogil=True)
 def saturated_direction(u: NDArray[np.float64], u_sent: NDArray[np.float64]) -> NDArray[np.float64]:
     """n = (u - u_sent) / |u - u_sent| per row (m, 2), zero where nothing was cut."""
-    excess = u - u_sent
-    size = np.hypot(excess[:, 0], excess[:, 1])
-    cut = size > SATURATION_TOL * np.maximum(1.0, np.hypot(u[:, 0], u[:, 1]))
-    return np.where(cut[:, None], excess / np.where(cut, size, 1.0)[:, None], 0.0)
+    n = np.zeros((u.shape[0], 2))
+    for i in range(u.shape[0]):
+        x, y = u[i, 0] - u_sent[i, 0], u[i, 1] - u_sent[i, 1]
+        size = np.hypot(x, y)
+        if size > SATURATION_TOL * max(1.0, np.hypot(u[i, 0], u[i, 1])):
+            n[i, 0], n[i, 1] = x / size, y / size
+    return n
 
 
+@numba.njit(cache=True, nogil=True)
 def frozen_along(step: NDArray[np.float64], n: NDArray[np.float64], psi: NDArray[np.float64]) -> NDArray[np.float64]:
     """A step of d_hat (m, N, 2) without its component along each row's unit n (m, 2; 0: none),
     where that component would push the command further along n (deeper into saturation)."""
-    if not n.any():  # no wall this tick (most ticks): nothing to freeze
-        return step
-    along = np.einsum("mjk,mk->mj", step, n)
-    deeper = -(along @ psi) > 0.0  # u = -psi . d_hat - ...: the step's effect on u . n
-    return step - (deeper[:, None] * along)[:, :, None] * n[:, None, :]
+    out = step.copy()
+    for i in range(step.shape[0]):
+        if n[i, 0] == 0.0 and n[i, 1] == 0.0:  # no wall this tick (most ticks): nothing to freeze
+            continue
+        effect = 0.0  # u = -psi . d_hat - ...: the step's effect on u . n
+        for j in range(psi.shape[0]):
+            effect -= (step[i, j, 0] * n[i, 0] + step[i, j, 1] * n[i, 1]) * psi[j]
+        if effect > 0.0:  # deeper
+            for j in range(psi.shape[0]):
+                along = step[i, j, 0] * n[i, 0] + step[i, j, 1] * n[i, 1]
+                out[i, j, 0] -= along * n[i, 0]
+                out[i, j, 1] -= along * n[i, 1]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _fatii_update(
+    d_hat_all: NDArray[np.float64],
+    rate_all: NDArray[np.float64],
+    t_last: NDArray[np.float64],
+    is_open: NDArray[np.bool_],
+    capped: NDArray[np.float64],
+    frozen: NDArray[np.float64],
+    slots: NDArray[np.intp],
+    t: float,
+    dt: float,
+    e: NDArray[np.float64],
+    c_dot: NDArray[np.float64],
+    k_i: NDArray[np.float64],
+    max_speed: NDArray[np.float64],
+    feedforward: NDArray[np.float64],
+    psi: NDArray[np.float64],
+    psi_dot: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """One tick of ``FatiiController.step`` on its state arrays (rows ``slots``), in place; the
+    commands sent. See the class for the order of the Euler step."""
+    m, n_basis = slots.shape[0], psi.shape[0]
+    step = np.empty((m, n_basis, 2))
+    d_hat = np.empty((m, n_basis, 2))
+    for i in range(m):
+        s = slots[i]
+        # Finish last tick's Euler step: its e-terms, over the time that has passed since...
+        elapsed = t - t_last[s] if is_open[s] else 0.0
+        for j in range(n_basis):
+            for axis in range(2):
+                # ... and the c_dot term over the interval that just ended (eq. 11, second line),
+                # less the feed-forward's part of c_dot; both frozen along last tick's cut.
+                known = c_dot[i, axis] - feedforward[i, axis]
+                step[i, j, axis] = elapsed * rate_all[s, j, axis] + dt * known * psi[j]
+    frozen_step = frozen_along(step, frozen[slots], psi)
+    for i in range(m):
+        d_hat[i] = d_hat_all[slots[i]] + frozen_step[i]
+    u = fatii_command(e, d_hat, psi, k_i) + feedforward
+    u_sent = saturate(u, max_speed)
+    rate = fatii_adaptation(e, np.zeros_like(c_dot), psi, psi_dot, k_i)
+    for i in range(m):
+        s = slots[i]
+        for j in range(n_basis):
+            for axis in range(2):  # the speed cap's excess, fed back along psi (the class's docstring)
+                rate[i, j, axis] += (u[i, axis] - u_sent[i, axis]) * psi[j]
+        capped[s] = u_sent[i]
+        frozen[s] = 0.0  # until a wall says otherwise (``limited``)
+        d_hat_all[s] = d_hat[i]
+        rate_all[s] = rate[i]
+        t_last[s] = t
+        is_open[s] = True
+    return u_sent
 
 
 class FatiiController:
@@ -147,31 +241,27 @@ class FatiiController:
         """
         if len(ids) == 0:
             return np.zeros((0, 2))
-        if feedforward is not None:
-            c_dot = c_dot - feedforward
         slots = self._slots(ids)
-        psi, psi_dot = self.basis.psi(t), self.basis.psi_dot(t)
+        mass = np.asarray(mass, dtype=float)
         k_i = fatii_gain(self.k, mass) if self.mass_gain else np.full(len(ids), self.k)
-        # Finish last tick's Euler step: its e-terms, over the time that has passed since.
-        elapsed = np.where(self._open[slots], t - self._t_last[slots], 0.0)
-        # ... and the c_dot term over the interval that just ended (eq. 11, second line); both
-        # frozen along the direction the last command was saturated in.
-        step = elapsed[:, None, None] * self._rate[slots] + dt * c_dot[:, None, :] * psi[None, :, None]
-        d_hat = self._d_hat[slots] + frozen_along(step, self._frozen[slots], psi)
-
-        u = fatii_command(e, d_hat, psi, k_i)
-        if feedforward is not None:
-            u = u + feedforward
-        u_sent = saturate(u, max_speed)
-        rate = fatii_adaptation(e, np.zeros_like(c_dot), psi, psi_dot, k_i)
-        rate += (u - u_sent)[:, None, :] * psi[None, :, None]
-        self._capped[slots] = u_sent
-        self._frozen[slots] = 0.0  # until a wall says otherwise (``limited``)
-        self._d_hat[slots] = d_hat
-        self._rate[slots] = rate
-        self._t_last[slots] = t
-        self._open[slots] = True
-        return u_sent
+        return _fatii_update(
+            self._d_hat,
+            self._rate,
+            self._t_last,
+            self._open,
+            self._capped,
+            self._frozen,
+            slots,
+            float(t),
+            float(dt),
+            np.asarray(e, dtype=float),
+            np.asarray(c_dot, dtype=float),
+            k_i,
+            np.asarray(max_speed, dtype=float),
+            np.zeros_like(e, dtype=float) if feedforward is None else np.asarray(feedforward, dtype=float),
+            self.basis.psi(t),
+            self.basis.psi_dot(t),
+        )
 
     def limited(self, ids: Sequence[str], sent: NDArray[np.float64]) -> None:
         """The commands (m, 2) actually sent to ``ids`` this tick, after a limit of the fleet

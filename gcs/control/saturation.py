@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 
+@numba.njit(cache=True, nogil=True)
 def saturate(u: NDArray[np.float64], max_speed: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Scale each row of u (m, 2) down to at most max_speed (m,), keeping its direction."""
-    speed = np.hypot(u[:, 0], u[:, 1])
-    over = speed > max_speed
-    if not over.any():
-        return u
-    scale = np.ones_like(speed)
-    scale[over] = max_speed[over] / speed[over]
-    return u * scale[:, None]
+    """Scale each row of u (m, 2) down to at most max_speed (m,), keeping its direction (a new
+    array). Compiled: every controller calls it once a tick, on a few rows."""
+    out = np.empty((u.shape[0], 2))
+    for i in range(u.shape[0]):
+        speed = np.hypot(u[i, 0], u[i, 1])
+        scale = max_speed[i] / speed if speed > max_speed[i] else 1.0
+        out[i, 0], out[i, 1] = u[i, 0] * scale, u[i, 1] * scale
+    return out
