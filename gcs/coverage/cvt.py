@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
@@ -98,8 +99,81 @@ class CVTResult:
 
         By the parallel-axis rule: int |x - p|^2 phi = int |x - c|^2 phi + m |c - p|^2.
         """
-        offset = self.raw_centroid - self.points
-        return float(np.sum(self.second_moment) + np.sum(self.mass * np.sum(offset * offset, axis=1)))
+        return locational_cost(self.second_moment, self.mass, self.raw_centroid, self.points)
+
+
+@numba.njit(cache=True, nogil=True)
+def locational_cost(
+    second_moment: NDArray[np.float64],
+    mass: NDArray[np.float64],
+    centroid: NDArray[np.float64],
+    points: NDArray[np.float64],
+) -> float:
+    """H(p) = sum_i int_{V_i} |x - p_i|^2 phi dx (under eq. (3)), from each cell's second moments
+    about its centroid c_i (n, 2), mass m_i and c_i: int |x - p|^2 phi = int |x - c|^2 phi + m |c - p|^2."""
+    total = 0.0
+    for i in range(points.shape[0]):
+        dx, dy = centroid[i, 0] - points[i, 0], centroid[i, 1] - points[i, 1]
+        total += second_moment[i, 0] + second_moment[i, 1] + mass[i] * (dx * dx + dy * dy)
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _centroids(
+    mass: NDArray[np.float64],
+    first: NDArray[np.float64],
+    second: NDArray[np.float64],
+    mean: NDArray[np.float64],
+    sigma: NDArray[np.float64],
+    sites: NDArray[np.float64],
+    test_own: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """From the cells' standard moments (``gcs.coverage.integrals``): m_i (negative rounding
+    clipped to 0), c_i (a cell with no mass: its site), the second moments about c_i (n, 2), whether
+    each cell has mass, and (``test_own``, else all True) whether its own site is the nearest to
+    c_i, ties to the lower index as ``nearest_site``. Compiled: a dozen numpy calls on a few cells
+    each tick."""
+    d = sites.shape[0]
+    m = np.empty(d)
+    c = np.empty((d, 2))
+    about = np.empty((d, 2))
+    has_mass = mass > 0.0
+    own = np.empty(d, np.bool_)
+    for i in range(d):
+        m[i] = mass[i] if has_mass[i] else 0.0
+        safe = m[i] if has_mass[i] else 1.0
+        for axis in range(2):
+            mean_u = first[i, axis] / safe
+            var_u = max(second[i, 2 * axis] / safe - mean_u * mean_u, 0.0)
+            c[i, axis] = mean[axis] + sigma[axis] * mean_u if has_mass[i] else sites[i, axis]
+            about[i, axis] = (m[i] * sigma[axis] * sigma[axis]) * var_u
+    for i in range(d):
+        dx, dy = c[i, 0] - sites[i, 0], c[i, 1] - sites[i, 1]
+        mine = dx * dx + dy * dy
+        own[i] = True
+        for j in range(d if test_own else 0):
+            if j != i:
+                gx, gy = c[i, 0] - sites[j, 0], c[i, 1] - sites[j, 1]
+                theirs = gx * gx + gy * gy
+                if theirs < mine or (theirs == mine and j < i):
+                    own[i] = False
+                    break
+    return m, c, about, has_mass, own
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_coincident(pts: NDArray[np.float64]) -> bool:
+    """Whether two of the points are at exactly the same place (all pairs: for a few dozen points)."""
+    for i in range(pts.shape[0]):
+        for j in range(i + 1, pts.shape[0]):
+            if pts[i, 0] == pts[j, 0] and pts[i, 1] == pts[j, 1]:
+                return True
+    return False
+
+
+# Up to this many points, coincidence and the nearest site are tested on all pairs (compiled);
+# beyond, by sorting and by a k-d tree.
+PAIRWISE_DUPLICATES_MAX = PAIRWISE_NEAREST_MAX = 64
 
 
 def as_points(points: ArrayLike) -> NDArray[np.float64]:
@@ -115,6 +189,8 @@ def as_points(points: ArrayLike) -> NDArray[np.float64]:
 
 def _duplicate_groups(pts: NDArray[np.float64]) -> NDArray[np.intp] | None:
     """For each point, the index of the first point at the same place; None if all are distinct."""
+    if pts.shape[0] <= PAIRWISE_DUPLICATES_MAX and not _any_coincident(pts):
+        return None
     sorted_pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
     same = (sorted_pts[1:, 0] == sorted_pts[:-1, 0]) & (sorted_pts[1:, 1] == sorted_pts[:-1, 1])
     if not same.any():
@@ -213,17 +289,15 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
         right,
     )
 
-    sigma, mean = density.sigma_array, density.mean_array
-    m = moments.mass
-    has_mass = m > 0
-    if not has_mass.all():  # empty cells: no centroid of their own (module docstring)
-        m = np.where(has_mass, m, 0.0)
-    safe_m = np.where(has_mass, m, 1.0)[:, None]
-    mean_u = moments.first / safe_m
-    var_u = np.maximum(moments.second[:, ::2] / safe_m - mean_u * mean_u, 0.0)
-    raw = np.where(has_mass[:, None], mean + sigma * mean_u, sites)
-    second = (m[:, None] * sigma * sigma) * var_u
-
+    m, raw, second, has_mass, own = _centroids(
+        moments.mass,
+        moments.first,
+        moments.second,
+        density.mean_array,
+        density.sigma_array,
+        sites,
+        d <= PAIRWISE_NEAREST_MAX,
+    )
     centroid = raw.copy()
     empty_cell = ~has_mass
     if empty_cell.any():
@@ -233,7 +307,8 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
         centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
     # A centroid lies in its own cell when it is in the region and its own point is the nearest.
     in_region = shapely.contains_xy(region, centroid[:, 0], centroid[:, 1])
-    own = nearest_site(sites, centroid) == np.arange(d)
+    if d > PAIRWISE_NEAREST_MAX:
+        own = nearest_site(sites, raw) == np.arange(d)  # (a cell without mass is never projected)
     projected = has_mass & ~(in_region & own)
 
     if projected.any():  # onto the nearest point of the cell: of its boundary, since it is outside
