@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import enum
 import math
-from collections import deque
 from collections.abc import Sequence
 
 import numba
@@ -107,6 +106,7 @@ class _Loop:
 # seconds on the ground with the land detector's conditions met, on the ground in LAND, since LAND began.
 _VD, _AD, _P_REF, _P_OWN, _INTEGRAL, _THRUST, _V, _LIMIT, _LAST_POS, _LAST_V, _LAND_V0 = range(11)
 _GROUND_S, _ON_GROUND_S, _LAND_ELAPSED = range(3)
+QUEUE_START = 8  # delayed setpoints a row's ring holds at first (doubled when full)
 
 
 class VehiclePlant:
@@ -152,7 +152,12 @@ class VehiclePlant:
         self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
         self._track_p = np.zeros(n, dtype=complex)
         self._track_v = np.zeros(n, dtype=complex)
-        self._pending: dict[int, deque[tuple[float, tuple[float, float, float]]]] = {}
+        # Setpoints sent and not yet in effect (the profile's delay), per row a ring: due times,
+        # setpoints, the first's slot and how many. Arrays, so that the compiled loop takes them.
+        self._queue_due = np.zeros((n, QUEUE_START))
+        self._queue_sp = np.zeros((n, QUEUE_START, 3))
+        self._queue_head = np.zeros(n, dtype=np.int64)
+        self._queue_len = np.zeros(n, dtype=np.int64)
 
     @property
     def n(self) -> int:
@@ -162,17 +167,34 @@ class VehiclePlant:
 
     def command_velocity(self, i: int, velocity_enu: NDArray[np.float64], now: float) -> None:
         """A velocity setpoint (ENU, m/s; 2 or 3 components), in effect after the profile's delay."""
-        if self._loops[i].delay <= 0.0 and i not in self._pending:  # at once (called every tick: kept cheap)
+        vz = velocity_enu[2] if len(velocity_enu) > 2 else 0.0
+        queued = int(self._queue_len[i])
+        if self._loops[i].delay <= 0.0 and not queued:  # at once (called every tick: kept cheap)
             sp = self.setpoint[i]
-            sp[0], sp[1] = velocity_enu[0], velocity_enu[1]
-            sp[2] = velocity_enu[2] if len(velocity_enu) > 2 else 0.0
+            sp[0], sp[1], sp[2] = velocity_enu[0], velocity_enu[1], vz
             return
-        vz = float(velocity_enu[2]) if len(velocity_enu) > 2 else 0.0
-        v = (float(velocity_enu[0]), float(velocity_enu[1]), vz)
-        self._pending.setdefault(i, deque()).append((now + self._loops[i].delay, v))
+        size = self._queue_due.shape[1]
+        if queued == size:
+            self._grow_queue()
+            size = self._queue_due.shape[1]
+        slot = (int(self._queue_head[i]) + queued) % size
+        self._queue_due[i, slot] = now + self._loops[i].delay
+        sp = self._queue_sp[i, slot]
+        sp[0], sp[1], sp[2] = velocity_enu[0], velocity_enu[1], vz
+        self._queue_len[i] = queued + 1
+
+    def _grow_queue(self) -> None:
+        """Twice the rings' room, each ring laid out from slot 0."""
+        n, size = self._queue_due.shape
+        order = (self._queue_head[:, None] + np.arange(size)[None, :]) % size  # oldest first
+        rows = np.arange(n)[:, None]
+        due, sp = np.zeros((n, 2 * size)), np.zeros((n, 2 * size, 3))
+        due[:, :size], sp[:, :size] = self._queue_due[rows, order], self._queue_sp[rows, order]
+        self._queue_due, self._queue_sp = due, sp
+        self._queue_head[:] = 0
 
     def clear_setpoint(self, i: int) -> None:
-        self._pending.pop(i, None)
+        self._queue_len[i] = self._queue_head[i] = 0
         self.setpoint[i] = 0.0
 
     def set_law(self, i: int, law: Law) -> None:
@@ -248,14 +270,10 @@ class VehiclePlant:
             self._dynamic_steps(now, dt, wind_t, np.flatnonzero(dynamic))
 
     def _apply_due(self, now: float, rows: NDArray[np.bool_]) -> None:
-        if not self._pending:
+        if not self._queue_len.any():
             return
-        for i in [i for i in self._pending if rows[i]]:
-            queue = self._pending[i]
-            while queue and queue[0][0] <= now + 1e-9:
-                self.setpoint[i] = queue.popleft()[1]
-            if not queue:
-                del self._pending[i]
+        for i in np.flatnonzero(rows & (self._queue_len > 0)).tolist():
+            _fall_due(i, now, self.setpoint, self._queue_due, self._queue_sp, self._queue_head, self._queue_len)
 
     def _ideal_step(self, h: float, drift: NDArray[np.float64], rows: NDArray[np.bool_]) -> None:
         """One exact step of h seconds for ``rows``; ``drift`` is the wind's displacement over it."""
@@ -316,27 +334,12 @@ class VehiclePlant:
         steps = max(1, math.ceil(dt * self.physics_hz - 1e-9))
         h = dt / steps
         wind = np.asarray(self.wind.at_list([wind_t + h * (s + 0.5) for s in range(steps)]), dtype=np.complex128)
-        # The setpoint in effect at each step: delayed ones fall due at the step they are due.
-        held = self.setpoint[rows]
-        v_in = np.repeat((held[:, 0] + 1j * held[:, 1])[:, None], steps, axis=1)
-        vz_in = np.repeat(held[:, 2][:, None], steps, axis=1)
-        if self._pending:
-            for k, i in enumerate(rows.tolist()):
-                queue = self._pending.get(i)
-                if queue is None:
-                    continue
-                for s in range(steps):
-                    t_s = now + s * h + 1e-9
-                    while queue and queue[0][0] <= t_s:
-                        sp = queue.popleft()[1]
-                        v_in[k, s:], vz_in[k, s:] = complex(sp[0], sp[1]), sp[2]
-                        self.setpoint[i] = sp  # the last one due is the one in effect now
-                if not queue:
-                    del self._pending[i]
         surface = self.surface_velocity[rows]
         out = _profile_steps(
             np.ascontiguousarray(rows, dtype=np.int64),
             h,
+            now,
+            steps,
             self.law,
             self.position,
             self.target_altitude,
@@ -348,8 +351,11 @@ class VehiclePlant:
             self.ground_velocity,
             self.lean_request,
             self.touched_down,
-            v_in,
-            vz_in,
+            self.setpoint,
+            self._queue_due,
+            self._queue_sp,
+            self._queue_head,
+            self._queue_len,
             surface[:, 0] + 1j * surface[:, 1],
             wind,
             self._numbers,
@@ -362,12 +368,30 @@ class VehiclePlant:
 
 
 @numba.njit(cache=True, nogil=True)
+def _fall_due(i, t, setpoint, due, queued, head, length):  # fmt: skip
+    """Row i's delayed setpoints due by time t take effect, in order: the last one is in effect."""
+    size = due.shape[1]
+    while length[i] > 0 and due[i, head[i]] <= t + 1e-9:
+        setpoint[i, 0], setpoint[i, 1], setpoint[i, 2] = (
+            queued[i, head[i], 0],
+            queued[i, head[i], 1],
+            queued[i, head[i], 2],
+        )
+        head[i] = (head[i] + 1) % size
+        length[i] -= 1
+    if length[i] == 0:
+        head[i] = 0
+
+
+@numba.njit(cache=True, nogil=True)
 def _profile_steps(
-    rows, h, law_of, position, target_alt, tracking, track_p, track_v, on_ground, velocity,
-    ground_velocity, lean_request, touched_down, v_in, vz_in, surfaces, wind, numbers, state, clock,
+    rows, h, now, steps, law_of, position, target_alt, tracking, track_p, track_v, on_ground, velocity,
+    ground_velocity, lean_request, touched_down, setpoint, queue_due, queue_sp, queue_head, queue_len,
+    surfaces, wind, numbers, state, clock,
 ):  # fmt: skip
-    """Each row's velocity loop (sim_backend.profiles) over the steps of h, compiled: the state
-    (``state``, ``clock``) and the plant's arrays are updated in place. Returns which rows' land
+    """Each row's velocity loop (sim_backend.profiles) over ``steps`` steps of h from clock time
+    ``now``, compiled: the state (``state``, ``clock``) and the plant's arrays are updated in place,
+    and each delayed setpoint takes effect at the step it falls due. Returns which rows' land
     detectors fired."""
     landed_out = np.zeros(law_of.size, np.bool_)
     for k in range(rows.size):
@@ -393,9 +417,11 @@ def _profile_steps(
         request_n = 0.0
         vz = velocity[i, 2]
         landed = False
-        for s in range(v_in.shape[1]):
+        for s in range(steps):
+            if queue_len[i] > 0:
+                _fall_due(i, now + s * h, setpoint, queue_due, queue_sp, queue_head, queue_len)
             if law == _VELOCITY:
-                target = v_in[k, s]
+                target = complex(setpoint[i, 0], setpoint[i, 1])
             elif law == _DESCEND and land_elapsed < brake_delay:  # LAND brakes late
                 target = land_v0
                 land_elapsed += h
@@ -485,7 +511,7 @@ def _profile_steps(
                 tp += tv * h
             # Vertical: direct (the vertical loops are not what coverage depends on).
             if law == _VELOCITY:
-                vz = vz_in[k, s]
+                vz = setpoint[i, 2]
             elif law == _CLIMB:
                 vz = max(-climb, min(climb, (alt - z) / h))
             elif law == _HOLD:
