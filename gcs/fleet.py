@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 import shapely
@@ -47,6 +48,41 @@ def in_phases(phase: NDArray[np.int_], *codes: int) -> NDArray[np.bool_]:
         table[list(codes)] = True
         _PHASE_TABLES[codes] = table
     return table[phase]
+
+
+@numba.njit(cache=True, nogil=True)
+def _not_yielding(
+    phase: NDArray[np.int_],
+    airborne: NDArray[np.bool_],
+    altitude: NDArray[np.float64],
+    cruise: NDArray[np.float64],
+    caught_up: NDArray[np.bool_],
+    cover_rows: NDArray[np.intp],
+    band: float,
+) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Who the covering UAVs (``cover_rows``) do not yield: UAVs landing, taking off or holding at
+    the boat, in the air (their rows, ascending); and near[i, o], whether covering UAV i keeps clear
+    of o's column. It does below one landing or holding at the boat to land, above one taking off
+    (up to its altitude ``cruise``), level with one on its way home; within ``band`` m.
+    Compiled: a few dozen numpy calls on a few UAVs were 50 us of each tick."""
+    count = 0
+    others = np.empty(phase.shape[0], np.intp)
+    for row in range(phase.shape[0]):
+        p = phase[row]
+        if airborne[row] and p in (LANDING, LAUNCHING, WAITING, RETURNING):
+            others[count] = row
+            count += 1
+    others = others[:count]
+    near = np.empty((cover_rows.shape[0], count), np.bool_)
+    for o in range(count):
+        row = others[o]
+        p, theirs = phase[row], altitude[row]
+        top = cruise[row] if p == LAUNCHING else theirs
+        down = p in (LANDING, WAITING) or (p == RETURNING and caught_up[row])
+        for i in range(cover_rows.shape[0]):
+            mine = altitude[cover_rows[i]]
+            near[i, o] = mine < theirs + band if down else (mine > theirs - band) and (mine < top + band)
+    return others, near
 
 
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
@@ -155,6 +191,8 @@ class FleetManager:
             stopping if stopping is not None else (np.zeros((n, 1)), np.full(n, np.inf), np.full(n, np.inf))
         )
         self.max_speed = np.minimum(self.max_speed, top_speed)
+        with np.errstate(divide="ignore", invalid="ignore"):  # how far each stops from full speed, m
+            self._braking = np.where(np.isfinite(self.accel), self.max_speed**2 / (2.0 * self.accel), 0.0)
         self._sent = np.zeros((n, self.tail.shape[1], 2))  # the setpoints sent, newest first
         # The velocity response's pulse g_m = tail_(m-1) - tail_m (tail_(-1) = 1), per UAV: fixed.
         self._pulse = (
@@ -510,8 +548,13 @@ class FleetManager:
         now: set[tuple[int, int]] = set()
         if up.size >= 2:
             a, b, d = closest_approach(positions[up])
-            close = (d < 2.0 * self.separation_radius) & (np.abs(altitude[up[a]] - altitude[up[b]]) < ALTITUDE_GAP_M)
-            for i, j, gap in zip(up[a[close]].tolist(), up[b[close]].tolist(), d[close].tolist(), strict=True):
+            close = d < 2.0 * self.separation_radius
+            if close.any():
+                close &= np.abs(altitude[up[a]] - altitude[up[b]]) < ALTITUDE_GAP_M
+            pairs = (
+                zip(up[a[close]].tolist(), up[b[close]].tolist(), d[close].tolist(), strict=True) if close.any() else ()
+            )
+            for i, j, gap in pairs:
                 now.add((i, j))
                 if (i, j) not in self._breaching:
                     phases = f"{Phase(int(self.phase[i])).label}/{Phase(int(self.phase[j])).label}"
@@ -541,21 +584,14 @@ class FleetManager:
         fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
         rms against 13.6 m, model_based 43.9 m against 15.9 m; docs/safety.md)."""
         wanted = command[cover_rows]
-        # Who does not yield: UAVs landing, taking off or holding at the boat, in the air. A covering
-        # UAV keeps clear of the column each will fly through: below one landing or holding at the
-        # boat to land, above one taking off (up to its altitude), level with one on its way home.
-        others = np.flatnonzero(airborne & in_phases(self.phase, LANDING, LAUNCHING, WAITING, RETURNING))
-        mine, theirs = altitude[cover_rows][:, None], altitude[others][None, :]
-        band = ALTITUDE_GAP_M + 1.0
-        phase = self.phase[others][None, :]
-        top = np.where(phase == LAUNCHING, self.altitude[others][None, :], theirs)
-        down = in_phases(phase, LANDING, WAITING) | ((phase == RETURNING) & self.caught_up[others][None, :])
-        near = np.where(down, mine < theirs + band, (mine > theirs - band) & (mine < top + band))
+        others, near = _not_yielding(
+            self.phase, airborne, altitude, self.altitude, self.caught_up, cover_rows, ALTITUDE_GAP_M + 1.0
+        )
         at, moving, extra = stop_at[others], velocity[others], np.zeros(others.size)
         if usv is not None:
             onto = self.phase[others] == LANDING
-            at, moving = at.copy(), moving.copy()
-            at[onto], moving[onto], extra[onto] = usv.position, usv.velocity, self.swing[others[onto]]
+            if onto.any():
+                at[onto], moving[onto], extra[onto] = usv.position, usv.velocity, self.swing[others[onto]]
         held = limit_to_buffered_cells(
             wanted,
             stop_at[cover_rows],
@@ -633,12 +669,9 @@ class FleetManager:
         self, stop_at: NDArray[np.float64], rows: NDArray[np.intp], fence: FenceShape, dt: float
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
         """The fence's walls (gcs.fence) at the stopping points (n, 2) of ``rows``, as rows of the fleet."""
-        speed = self.max_speed[rows]
-        accel = self.accel[rows]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            braking = np.where(np.isfinite(accel), speed * speed / (2.0 * accel), 0.0)
-        reach = speed * dt + braking + 1.0  # a stop from full speed, and a metre for what a tick misses
-        at, normal, distance = fence_walls(stop_at[rows], fence, reach + FENCE_INSET_M)
+        # A stop from full speed, and a metre for what a tick misses.
+        reach = self.max_speed[rows] * dt + self._braking[rows] + (1.0 + FENCE_INSET_M)
+        at, normal, distance = fence_walls(stop_at[rows], fence, reach)
         return rows[at], normal, distance - FENCE_INSET_M
 
     @staticmethod
@@ -703,9 +736,7 @@ class FleetManager:
             (out > 0.0, self._outside, out, "fence", "outside the fence"),
             (band > 0.0, self._out_of_band, band, "altitude", "outside the altitude band"),
         ):
-            if np.array_equal(now, before):
-                continue
-            for row in np.flatnonzero(now != before):
+            for row in np.flatnonzero(now != before):  # most ticks: none
                 phase = Phase(int(self.phase[row])).label
                 if now[row]:
                     detail = f"{far[row]:.2f} m {what} ({phase}); brought back"
