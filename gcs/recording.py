@@ -423,13 +423,18 @@ class Recorder:
         rec.send_columns(
             "map/uavs", indexes=times, columns=points_columns(positions, np.tile(uav_index, rows), per_row)
         )
-        covering = [np.flatnonzero(np.isfinite(r.target[:, 0])) for r in records]
-        targets = np.concatenate([r.target[c] for r, c in zip(records, covering, strict=True)]).reshape(-1, 2)
+        # Whole batches at once, not record by record: each numpy call on one tick's few rows costs
+        # about as much as on a hundred ticks'.
+        target = np.stack([r.target for r in records])  # (rows, n, 2)
+        controlled = np.isfinite(target[:, :, 0])  # a target: covering, or in transit
         rec.send_columns(
             "map/targets",
             indexes=times,
-            columns=points_columns(targets, np.concatenate(covering), np.array([c.size for c in covering])),
+            columns=points_columns(target[controlled], np.nonzero(controlled)[1], controlled.sum(axis=1)),
         )
+        covering = np.stack([r.covering for r in records])
+        airborne = np.stack([r.airborne for r in records])
+        command = np.stack([r.command for r in records])
         usv = np.stack([r.usv for r in records])
         rec.send_columns("map/usv", indexes=times, columns=points_columns(usv, None, np.ones(rows, int)))
         # The density's ellipses and the trails need no more than a few updates a second.
@@ -457,10 +462,10 @@ class Recorder:
             "y": positions[:, 1],
             "altitude": np.concatenate([r.altitude for r in records]),
             "error": np.concatenate([r.error for r in records]),
-            "covering": np.concatenate([r.covering for r in records]),
-            "airborne": np.concatenate([r.airborne for r in records]),
+            "covering": covering.reshape(-1),
+            "airborne": airborne.reshape(-1),
             "inside": np.concatenate([r.inside for r in records]),
-            "command_speed": np.concatenate([np.hypot(r.command[:, 0], r.command[:, 1]) for r in records]),
+            "command_speed": np.hypot(command[:, :, 0], command[:, :, 1]).reshape(-1),
             "mass": np.concatenate([r.mass for r in records]),
             "soc": np.concatenate([r.soc for r in records]),
             "phase": np.concatenate([r.phase for r in records]).astype(np.int64),
@@ -477,12 +482,12 @@ class Recorder:
         rec.send_columns(
             "fleet/covering",
             indexes=times,
-            columns=[scalars_column(np.array([r.covering.sum() for r in records], float))],
+            columns=[scalars_column(covering.sum(axis=1).astype(float))],
         )
         rec.send_columns(
             "fleet/airborne",
             indexes=times,
-            columns=[scalars_column(np.array([r.airborne.sum() for r in records], float))],
+            columns=[scalars_column(airborne.sum(axis=1).astype(float))],
         )
         rec.send_columns("fleet/battery", indexes=times, columns=[scalars_column(np.stack([r.soc for r in records]))])
         timing = np.array([[r.tick_s, r.cvt_s] for r in records]) * 1e3
