@@ -8,14 +8,17 @@ the same seed gives the same flood, whatever the control rate or the backend.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
+from gcs.coverage.voronoi import remember_rings
 
 # A piece of a repaired polygon smaller than this share of the whole is a sliver left where two
 # edges crossed: it carries no area worth covering, and GEOS's overlay misbehaves on it.
@@ -33,6 +36,88 @@ def polygonal_part(geometry: BaseGeometry) -> BaseGeometry:
     if polygons.size == 1:
         return polygons[0]
     return shapely.union_all(polygons)
+
+
+SIMPLE_TEST_MAX = 64  # rings of up to this many vertices are tested here (all pairs), larger by GEOS
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_gap(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
+    """Distance from p to the segment a b."""
+    ex, ey = bx - ax, by - ay
+    length2 = ex * ex + ey * ey
+    s = 0.0 if length2 <= 0.0 else min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / length2))
+    dx, dy = ax + s * ex - px, ay + s * ey - py
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(cache=True, nogil=True)
+def _side(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
+    return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+
+
+@numba.njit(cache=True, nogil=True)
+def simple_ring_area(vertices: NDArray[np.float64]) -> float:
+    """The signed area of the ring through ``vertices`` (V, 2; not closed) if it is plainly a
+    simple polygon: every edge clear of every other by more than a rounding's width, beyond the
+    vertex two neighbours share, and an area that is not nothing. 0.0 otherwise: not simple, or too
+    close to call (GEOS decides those). Counter-clockwise is positive."""
+    v = vertices.shape[0]
+    if v < 3:
+        return 0.0
+    size = 0.0
+    for i in range(v):
+        size = max(size, abs(vertices[i, 0]), abs(vertices[i, 1]))
+    tol = 1e-9 * (1.0 + size)
+    area = 0.0
+    for i in range(v):
+        j = (i + 1) % v
+        area += vertices[i, 0] * vertices[j, 1] - vertices[j, 0] * vertices[i, 1]
+    area *= 0.5
+    if not abs(area) > tol * tol * v:
+        return 0.0
+    for i in range(v):
+        ax, ay = vertices[i, 0], vertices[i, 1]
+        bx, by = vertices[(i + 1) % v, 0], vertices[(i + 1) % v, 1]
+        if math.hypot(bx - ax, by - ay) <= tol:  # a repeated vertex: leave it to GEOS
+            return 0.0
+        for k in range(i + 1, v):
+            cx, cy = vertices[k, 0], vertices[k, 1]
+            dx, dy = vertices[(k + 1) % v, 0], vertices[(k + 1) % v, 1]
+            if k == i + 1 or (i == 0 and k == v - 1):  # neighbours: the far ends clear of the other edge
+                far_c = (dx, dy) if k == i + 1 else (cx, cy)
+                far_a = (ax, ay) if k == i + 1 else (bx, by)
+                if _segment_gap(ax, ay, bx, by, far_c[0], far_c[1]) <= tol:
+                    return 0.0
+                if _segment_gap(cx, cy, dx, dy, far_a[0], far_a[1]) <= tol:
+                    return 0.0
+                continue
+            s1, s2 = _side(ax, ay, bx, by, cx, cy), _side(ax, ay, bx, by, dx, dy)
+            s3, s4 = _side(cx, cy, dx, dy, ax, ay), _side(cx, cy, dx, dy, bx, by)
+            if (s1 > 0.0) != (s2 > 0.0) and (s3 > 0.0) != (s4 > 0.0):  # they cross
+                return 0.0
+            gap = min(
+                _segment_gap(ax, ay, bx, by, cx, cy),
+                _segment_gap(ax, ay, bx, by, dx, dy),
+                _segment_gap(cx, cy, dx, dy, ax, ay),
+                _segment_gap(cx, cy, dx, dy, bx, by),
+            )
+            if gap <= tol:
+                return 0.0
+    return area
+
+
+def polygon_of_ring(vertices: NDArray[np.float64]) -> tuple[BaseGeometry, bool]:
+    """The polygon of one ring of vertices (V, 2; not closed), valid, and whether it needed repair
+    (``repair``). A ring plainly simple skips GEOS's validity check, and its edges go straight to
+    the tessellation (``remember_rings``)."""
+    polygon = shapely.polygons(vertices)
+    if vertices.shape[0] <= SIMPLE_TEST_MAX:
+        area = simple_ring_area(np.ascontiguousarray(vertices, dtype=np.float64))
+        if area != 0.0:
+            remember_rings(polygon, vertices, area > 0.0)
+            return polygon, False
+    return repair(polygon)
 
 
 def repair(polygon: BaseGeometry) -> tuple[BaseGeometry, bool]:
@@ -102,7 +187,7 @@ class MovingPolygon:
 
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         """D(t), valid and polygonal, and whether it needed repair at this t."""
-        return repair(shapely.polygons(self.vertices_at(t)))
+        return polygon_of_ring(self.vertices_at(t))
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity:
         """The velocity of the outline's points at t (linear along each edge, as the vertices move)."""

@@ -54,8 +54,29 @@ class Tessellation:
     region_pieces: int = 0  # the first this many segments of edge_a/edge_b lie on the region's boundary
 
 
+# Rings already known for a geometry (``remember_rings``): the last few regions, held, so that an
+# id is never reused while it is here.
+_KNOWN_RINGS: dict[int, tuple[BaseGeometry, NDArray[np.float64], NDArray[np.float64]]] = {}
+KNOWN_RINGS_MAX = 4
+
+
+def remember_rings(region: BaseGeometry, vertices: NDArray[np.float64], ccw: bool) -> None:
+    """Tell ``region_rings`` the edges of a region just built from one simple ring of
+    ``vertices`` (V, 2; not closed) that is counter-clockwise or not: the builder knows them, and
+    reading them back out of GEOS was as costly as the tessellation itself."""
+    ring = vertices if ccw else np.concatenate([vertices[:1], vertices[:0:-1]])  # as reversed
+    ra = np.ascontiguousarray(ring, dtype=np.float64)
+    rb = np.concatenate([ra[1:], ra[:1]])
+    while len(_KNOWN_RINGS) >= KNOWN_RINGS_MAX:
+        del _KNOWN_RINGS[next(iter(_KNOWN_RINGS))]
+    _KNOWN_RINGS[id(region)] = (region, ra, rb)
+
+
 def region_rings(region: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The region's edges A -> B, exteriors counter-clockwise and holes clockwise."""
+    known = _KNOWN_RINGS.get(id(region))
+    if known is not None and known[0] is region:
+        return known[1], known[2]
     if isinstance(region, shapely.Polygon) and not region.interiors:  # the common case, quickly
         ring = region.exterior
         coords = shapely.get_coordinates(ring)
