@@ -238,7 +238,8 @@ class FleetManager:
             self._repaired = repaired
 
         # What the vehicles report moves the mission on.
-        for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)):
+        any_landing = bool((self.phase == LANDING).any())  # most ticks: none, and nothing to check
+        for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)) if any_landing else ():
             self._set_phase(row, CHARGING, t)
             self.controller.release(self.ids[row])
             events.append(Event(t, self.ids[row], "landed"))
@@ -246,7 +247,7 @@ class FleetManager:
             self._set_phase(row, COVERING, t)
             events.append(Event(t, self.ids[row], "rejoin"))
         timeout = self.config.transit.landing_timeout_s
-        for row in np.flatnonzero((self.phase == LANDING) & (t - self.since > timeout)):
+        for row in np.flatnonzero((self.phase == LANDING) & (t - self.since > timeout)) if any_landing else ():
             # Not down in time (a land detector that never fires, a refusal): say so, and count it
             # out, rather than wait for it for ever; it holds where it is for the operator.
             uav = self.ids[row]
@@ -267,9 +268,12 @@ class FleetManager:
         gap = positions - usv
         offset = np.hypot(gap[:, 0], gap[:, 1])
         near_usv = offset < self.config.transit.land_radius
-        self.swing = np.where(self.phase == LANDING, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
-        for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
-            self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
+        if any_landing or self.swing.any():
+            landing_rows = self.phase == LANDING
+            self.swing = np.where(landing_rows, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
+        if self.caught_up.any():
+            for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
+                self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -18,12 +20,13 @@ class Gaussian:
     __slots__ = ("mean", "mean_array", "sigma", "sigma_array")
 
     def __init__(self, mean: ArrayLike, sigma: ArrayLike | float) -> None:
-        mx, my = (float(v) for v in np.asarray(mean, dtype=float).reshape(2))
-        sigma_arr = np.asarray(sigma, dtype=float).reshape(-1)
-        sx, sy = (float(sigma_arr[0]), float(sigma_arr[-1])) if sigma_arr.size in (1, 2) else (np.nan, np.nan)
-        if not (np.isfinite(mx) and np.isfinite(my)):
+        # Built every tick (the density moves with the USV): plain floats, few numpy calls.
+        mx, my = np.asarray(mean, dtype=float).reshape(2).tolist()
+        sigma_list = np.asarray(sigma, dtype=float).reshape(-1).tolist()
+        sx, sy = (sigma_list[0], sigma_list[-1]) if len(sigma_list) in (1, 2) else (math.nan, math.nan)
+        if not (math.isfinite(mx) and math.isfinite(my)):
             raise ValueError(f"Gaussian mean must be finite, got {[mx, my]}")
-        if not (np.isfinite(sx) and np.isfinite(sy) and sx > 0 and sy > 0):
+        if not (math.isfinite(sx) and math.isfinite(sy) and sx > 0 and sy > 0):
             raise ValueError(f"Gaussian sigma must be one or two positive numbers, got {np.asarray(sigma).tolist()}")
         self.mean: tuple[float, float] = (mx, my)
         self.sigma: tuple[float, float] = (sx, sy)
