@@ -6,7 +6,7 @@ full buffer is handed to one writer thread (a bounded queue), which builds the c
 readable up to its last flush. A loop paced by the wall clock (MAVLink) never waits for it: when
 the writer falls so far behind that the queue is full, a batch is dropped whole and counted
 (``run/end`` dropped_ticks), since the vehicles come before the record. In simulated time (the
-mock) the loop waits for each batch to be written instead.
+mock) the loop writes each batch itself instead, and goes on when it is written.
 
 Per tick it holds the region polygon, the Voronoi cells, the targets, the UAVs and the USV on the
 map; per-UAV tracking errors as time series; the fleet's state as plain values
@@ -231,13 +231,13 @@ class Recorder:
     ``add_tick`` (the control loop) only appends to a buffer and hands it to the writer every
     ``flush_every`` ticks (or ``flush_interval`` of mission time, whichever comes first).
     A buffer that finds the queue full is dropped whole and counted (``dropped_ticks``): a loop
-    paced by the wall clock must not wait. ``wait_for_writer``: the loop waits instead until each
-    buffer is written, as where time is simulated: waiting costs only wall time there, nothing is
-    dropped, and a ``kill -9`` loses no more than the buffer. (Writing while the loop runs costs
-    more: on this machine's two cores the threads slow each other down, measured in
-    docs/performance.md.)
-    After ``__init__`` only the writer thread uses the stream, until ``close`` has joined it: rerun
-    orders what one thread sends, not what two threads send."""
+    paced by the wall clock must not wait. ``wait_for_writer``: no thread; the loop writes each
+    buffer itself, as where time is simulated: waiting costs only wall time there, nothing is
+    dropped, and a ``kill -9`` loses no more than the buffer. (On this machine's two cores a
+    writer thread cost more than the writing, whether the loop waited for it or ran beside it:
+    measured in docs/performance.md.)
+    After ``__init__`` only the writer (the thread, or the loop's own) uses the stream, until
+    ``close``: rerun orders what one thread sends, not what two threads send."""
 
     def __init__(
         self,
@@ -318,8 +318,10 @@ class Recorder:
         self.rec.log("fleet/airborne", rr.SeriesLines(names=["airborne"]), static=True)
         # Blocking: all of this thread's data is in the file before the writer thread starts.
         self.rec.flush()
-        self._writer = threading.Thread(target=self._write_loop, name="gcs-recorder", daemon=True)
-        self._writer.start()
+        self._writer: threading.Thread | None = None
+        if not wait_for_writer:
+            self._writer = threading.Thread(target=self._write_loop, name="gcs-recorder", daemon=True)
+            self._writer.start()
 
     def add_tick(self, record: TickRecord) -> None:
         """Called by the control loop: appends, and hands a full buffer over; never writes."""
@@ -360,6 +362,9 @@ class Recorder:
         if not buf.records and not buf.events:
             return
         self._buffer = _Buffer()
+        if self._writer is None:  # no thread: written here, now
+            self._write(buf, catch=Exception)
+            return
         if deadline is None:
             deadline = time.monotonic() + CLOSE_TIMEOUT_S
         if wait:
@@ -382,18 +387,23 @@ class Recorder:
             buf = self._queue.get()
             if buf is None:  # close(): everything before it has been written
                 return
-            try:
-                if self._error is not None:  # failed once: keep draining, so the loop never blocks
-                    self._unwritten += len(buf.records)
-                    continue
-                self._send(buf)
-                self.rec.flush()
-            except BaseException as exc:  # kept for close(): the loop must not die of it
-                self._error = exc
+            self._write(buf, catch=BaseException)
+
+    def _write(self, buf: _Buffer, catch: type[BaseException]) -> None:
+        """One buffer to columns, to the stream, to the file. A failure (of the kinds ``catch``)
+        is kept for close(): the loop must not die of it, and later buffers count as unwritten."""
+        try:
+            if self._error is not None:  # failed once: keep draining, so the loop never blocks
                 self._unwritten += len(buf.records)
-            finally:
-                if buf.written is not None:
-                    buf.written.set()
+                return
+            self._send(buf)
+            self.rec.flush()
+        except catch as exc:
+            self._error = exc
+            self._unwritten += len(buf.records)
+        finally:
+            if buf.written is not None:
+                buf.written.set()
 
     def _send(self, buf: _Buffer) -> None:
         for event in buf.events:  # said outside a tick (while getting ready)
@@ -521,6 +531,8 @@ class Recorder:
         self._drained = True
         deadline = time.monotonic() + CLOSE_TIMEOUT_S
         self._hand_over(True, deadline)  # the loop is over: the last buffer waits, it is not dropped
+        if self._writer is None:
+            return
         with contextlib.suppress(queue.Full):  # a writer stuck for that long: close() says so
             self._queue.put(None, timeout=max(0.0, deadline - time.monotonic()))
         self._writer.join(timeout=max(0.0, deadline - time.monotonic()))
@@ -533,7 +545,7 @@ class Recorder:
             return
         self._closed = True
         self.drain()
-        if self._writer.is_alive():  # the stream is still the writer's: leave the file as it is
+        if self._writer is not None and self._writer.is_alive():  # still the writer's: leave the file as it is
             raise RecordingWriteError(
                 f"{self.path}: the recording's writer did not finish within {CLOSE_TIMEOUT_S:.0f} s;"
                 " the file ends at its last flush, without run/end"
