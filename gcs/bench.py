@@ -108,17 +108,24 @@ def bench_run(
     }
     print(
         f"gcs bench run: {fleet.name} ({first['ticks']} ticks, {first['sim_time_s']:.0f} s simulated),"
-        f" {max(1, repeat)} runs of each, alternated; medians"
+        f" {max(1, repeat)} runs of each, alternated; medians (and the best run: this machine's speed moves"
+        " from minute to minute, and the best is the least disturbed)"
     )
     for name, r in results.items():
         plain, recorded = r.get("plain"), r.get("recorded")
         line = f"  {name}:"
         if plain:
-            line += f" no recording {plain['ms_per_tick']:.3f} ms a tick ({plain['real_time_factor']:.1f}x real time);"
+            line += (
+                f" no recording {plain['ms_per_tick']:.3f} ms a tick ({plain['real_time_factor']:.1f}x real time;"
+                f" best {plain['best_ms_per_tick']:.3f} ms, {plain['best_real_time_factor']:.1f}x);"
+            )
         if recorded:
-            line += f" recording {recorded['ms_per_tick']:.3f} ms ({recorded['real_time_factor']:.1f}x)"
+            line += (
+                f" recording {recorded['ms_per_tick']:.3f} ms ({recorded['real_time_factor']:.1f}x;"
+                f" best {recorded['best_ms_per_tick']:.3f} ms, {recorded['best_real_time_factor']:.1f}x)"
+            )
         if plain and recorded:
-            line += f", +{100 * r['recording_cost']:.0f} %"
+            line += f", +{100 * r['recording_cost']:.0f} % (best against best +{100 * r['best_recording_cost']:.0f} %)"
         print(line)
         if plain:
             print(
@@ -177,12 +184,15 @@ def _medians(rounds: list[dict[str, Any]]) -> dict[str, Any]:
             "wall_time_s": {"median": wall, "min": min(walls), "max": max(walls)},
             "ms_per_tick": 1e3 * wall / ticks,
             "real_time_factor": sim / wall,
+            "best_ms_per_tick": 1e3 * min(walls) / ticks,
+            "best_real_time_factor": sim / min(walls),
             "coverage_step_ms": 1e3 * cvt / ticks,
             "rest_of_tick_ms": 1e3 * (tick - cvt) / ticks,
             "outside_tick_ms": 1e3 * (wall - tick) / ticks,
         }
     if "plain" in out and "recorded" in out:
         out["recording_cost"] = out["recorded"]["ms_per_tick"] / out["plain"]["ms_per_tick"] - 1.0
+        out["best_recording_cost"] = out["recorded"]["best_ms_per_tick"] / out["plain"]["best_ms_per_tick"] - 1.0
     return out
 
 
