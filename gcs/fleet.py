@@ -763,9 +763,9 @@ class FleetManager:
         at = np.searchsorted(controlled, cover_rows)  # covering rows among the controlled
         partial = np.zeros((m, 2))
         partial[at] = derivs.partial
-        jac = derivs.jacobian.tocoo()
-        moved = 2 * at[jac.row // 2] + jac.row % 2, 2 * at[jac.col // 2] + jac.col % 2
-        return CentroidMotion(partial, sp.csr_matrix((jac.data, moved), shape=(2 * m, 2 * m)))
+        rows, cols, values = derivs.entries
+        moved = 2 * at[rows // 2] + rows % 2, 2 * at[cols // 2] + cols % 2
+        return CentroidMotion(partial, sp.coo_matrix((values, moved), shape=(2 * m, 2 * m)))
 
     def _fly_waypoints(
         self,

@@ -30,16 +30,19 @@ first, get zero rows.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from gcs.coverage.density import Gaussian
-from gcs.coverage.integrals import edge_geometry, normal_cdf_difference, normal_pdf
+from gcs.coverage.integrals import _INV_SQRT_2PI, _cdf_difference
 
 if TYPE_CHECKING:
     from gcs.coverage.cvt import CVTResult
@@ -47,76 +50,119 @@ if TYPE_CHECKING:
 BoundaryVelocity = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
-@dataclass(frozen=True)
-class SegmentMoments:
-    """Closed-form line integrals of phi along straight segments, in metres relative to the mean.
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def segment_moment(
+    ax: float, ay: float, bx: float, by: float, mean: NDArray[np.float64], sigma: NDArray[np.float64]
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
+    """Closed-form line integrals of phi along the straight segment a -> b (metres, not of zero
+    length), relative to the density's mean.
 
-    Along a segment, x - mean = y0 + t ed with t the standard-normal coordinate along its line;
+    Along the segment, x - mean = y0 + t ed with t the standard-normal coordinate along its line;
     int_seg phi(x) F(t) ds = k int_tA^tB F(t) g(t) dt, and t0, t1, t2 are those integrals for
-    F = 1, t, t^2. ``normal`` is the unit normal to the right of a -> b (outward, for a cell on
-    the left).
+    F = 1, t, t^2. Returns k, t0, t1, t2, tA, tB, y0 (x, y), ed (x, y) and the unit normal to the
+    right of a -> b (x, y: outward, for a cell on the left). Compiled: the derivatives need it for
+    every boundary segment of every cell, each tick.
     """
-
-    k: NDArray[np.float64]
-    t0: NDArray[np.float64]
-    t1: NDArray[np.float64]
-    t2: NDArray[np.float64]
-    ta: NDArray[np.float64]
-    tb: NDArray[np.float64]
-    y0: NDArray[np.float64]
-    ed: NDArray[np.float64]
-    normal: NDArray[np.float64]
-
-    def weighted(
-        self, origin: NDArray[np.float64], alpha: NDArray[np.float64], beta: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """int_seg phi (x - origin) (alpha + beta t) ds, (S, 2); origin relative to the mean."""
-        y = self.y0 - origin
-        w0 = alpha * self.t0 + beta * self.t1
-        w1 = alpha * self.t1 + beta * self.t2
-        return self.k[:, None] * (y * w0[:, None] + self.ed * w1[:, None])
-
-    def outer(self, c: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """int_seg phi (x - c)(x - q)^T ds, (S, 2, 2); c and q relative to the mean."""
-        yc, yq, ed = self.y0 - c, self.y0 - q, self.ed
-        out = yc[:, :, None] * yq[:, None, :] * self.t0[:, None, None]
-        out += (yc[:, :, None] * ed[:, None, :] + ed[:, :, None] * yq[:, None, :]) * self.t1[:, None, None]
-        out += ed[:, :, None] * ed[:, None, :] * self.t2[:, None, None]
-        return self.k[:, None, None] * out
+    ua, va = (ax - mean[0]) / sigma[0], (ay - mean[1]) / sigma[1]  # standard coordinates
+    ub, vb = (bx - mean[0]) / sigma[0], (by - mean[1]) / sigma[1]
+    length = math.hypot(ub - ua, vb - va)
+    dx, dy = (ub - ua) / length, (vb - va) / length  # the edge's geometry, as integrals.edge_geometry
+    h = ua * dy - va * dx
+    ta = ua * dx + va * dy
+    tb = ta + length
+    edx, edy = dx * sigma[0], dy * sigma[1]  # dx/dt
+    speed = math.hypot(edx, edy)
+    ga, gb = math.exp(-0.5 * ta * ta) * _INV_SQRT_2PI, math.exp(-0.5 * tb * tb) * _INV_SQRT_2PI
+    t0 = _cdf_difference(ta, tb)
+    k = speed * math.exp(-0.5 * h * h) * _INV_SQRT_2PI / (sigma[0] * sigma[1])
+    y0x, y0y = (ua - ta * dx) * sigma[0], (va - ta * dy) * sigma[1]
+    return k, t0, ga - gb, t0 + ta * ga - tb * gb, ta, tb, y0x, y0y, edx, edy, edy / speed, -edx / speed
 
 
-def segment_moments(a: NDArray[np.float64], b: NDArray[np.float64], density: Gaussian) -> SegmentMoments:
-    """The moments of phi along segments a -> b (metres, none of zero length)."""
-    sigma = density.sigma_array
-    d, h, ta, tb = edge_geometry(density.standardize(a), density.standardize(b))
-    ed = d * sigma  # dx/dt
-    speed = np.hypot(ed[:, 0], ed[:, 1])
-    foot = density.standardize(a) - ta[:, None] * d
-    ga, gb = normal_pdf(ta), normal_pdf(tb)
-    t0 = normal_cdf_difference(ta, tb)
-    unit = ed / speed[:, None]
-    return SegmentMoments(
-        k=speed * normal_pdf(h) / (sigma[0] * sigma[1]),
-        t0=t0,
-        t1=ga - gb,
-        t2=t0 + ta * ga - tb * gb,
-        ta=ta,
-        tb=tb,
-        y0=foot * sigma,
-        ed=ed,
-        normal=np.stack([unit[:, 1], -unit[:, 0]], axis=1),
-    )
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _derivatives_kernel(
+    edge_a, edge_b, edge_owner, region_pieces, outline_a, outline_b, voronoi_a, voronoi_b, left, right,
+    sites, c, mass, mean, sigma, mu_dot, rows,
+):  # fmt: skip
+    """``centroid_derivatives``' arithmetic (the module docstring's formulas), one segment at a time.
+    c: the raw centroids relative to the mean; outline_a, outline_b: the outline's velocity at the
+    ends of the region's pieces (the first ``region_pieces`` segments). Returns dc/dt per site (d, 2)
+    and dc/dp as COO triplets (rows and columns of the points: 2 * rows[site] + axis)."""
+    d = sites.shape[0]
+    inv_m = np.zeros(d)
+    for i in range(d):
+        if mass[i] > 0.0:
+            inv_m[i] = 1.0 / mass[i]
+    # dc/dt: the region's outline and the density's motion, over every boundary segment.
+    moved = np.zeros((d, 2))
+    for e in range(edge_a.shape[0]):
+        ax, ay, bx, by = edge_a[e, 0], edge_a[e, 1], edge_b[e, 0], edge_b[e, 1]
+        if ax == bx and ay == by:
+            continue
+        k, t0, t1, t2, ta, tb, y0x, y0y, edx, edy, nx, ny = segment_moment(ax, ay, bx, by, mean, sigma)
+        vn_a = -(nx * mu_dot[0] + ny * mu_dot[1])  # the boundary's normal velocity at a and at b
+        vn_b = vn_a
+        if e < region_pieces:
+            vn_a += outline_a[e, 0] * nx + outline_a[e, 1] * ny
+            vn_b += outline_b[e, 0] * nx + outline_b[e, 1] * ny
+        beta = (vn_b - vn_a) / (tb - ta)  # linear along the segment: alpha + beta t
+        alpha = vn_a - beta * ta
+        # int_seg phi (x - c) (alpha + beta t) ds = k (y (alpha t0 + beta t1) + ed (alpha t1 + beta t2)), y = y0 - c
+        o = edge_owner[e]
+        w0, w1 = alpha * t0 + beta * t1, alpha * t1 + beta * t2
+        moved[o, 0] += k * ((y0x - c[o, 0]) * w0 + edx * w1)
+        moved[o, 1] += k * ((y0y - c[o, 1]) * w0 + edy * w1)
+    partial = np.zeros((d, 2))
+    for i in range(d):
+        if mass[i] > 0.0:
+            partial[i, 0] = mu_dot[0] + inv_m[i] * moved[i, 0]
+            partial[i, 1] = mu_dot[1] + inv_m[i] * moved[i, 1]
+    # dc/dp: each Voronoi edge moves with the two sites it separates (Cortes et al. 2004).
+    size = 16 * voronoi_a.shape[0]
+    out_r, out_c, out_v = np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size)
+    count = 0
+    for e in range(voronoi_a.shape[0]):
+        ax, ay, bx, by = voronoi_a[e, 0], voronoi_a[e, 1], voronoi_b[e, 0], voronoi_b[e, 1]
+        if ax == bx and ay == by:
+            continue
+        k, t0, t1, t2, ta, tb, y0x, y0y, edx, edy, nx, ny = segment_moment(ax, ay, bx, by, mean, sigma)
+        i, j = left[e], right[e]
+        gap = math.hypot(sites[j, 0] - sites[i, 0], sites[j, 1] - sites[i, 1])
+        si, sj = inv_m[i] / gap, inv_m[j] / gap
+        for block in range(4):  # dc_i/dp_j, dc_i/dp_i, dc_j/dp_i, dc_j/dp_j
+            r, col = (i, j) if block == 0 else (i, i) if block == 1 else (j, i) if block == 2 else (j, j)
+            scale = -si if block == 0 else si if block == 1 else -sj if block == 2 else sj
+            # int_seg phi (x - c_r)(x - p_col)^T ds, with x - mean = y0 + t ed
+            ycx, ycy = y0x - c[r, 0], y0y - c[r, 1]
+            yqx, yqy = y0x - (sites[col, 0] - mean[0]), y0y - (sites[col, 1] - mean[1])
+            for a_axis in range(2):
+                yc, ea = (ycx, edx) if a_axis == 0 else (ycy, edy)
+                for b_axis in range(2):
+                    yq, eb = (yqx, edx) if b_axis == 0 else (yqy, edy)
+                    out_r[count] = 2 * rows[r] + a_axis
+                    out_c[count] = 2 * rows[col] + b_axis
+                    out_v[count] = scale * k * (yc * yq * t0 + (yc * eb + ea * yq) * t1 + ea * eb * t2)
+                    count += 1
+    return partial, out_r[:count], out_c[:count], out_v[:count]
 
 
 @dataclass(frozen=True)
 class CentroidDerivatives:
     """dc/dt (n, 2) and dc/dp (2n x 2n, sparse; row 2i + a is c_i's axis a, column 2j + b p_j's).
 
-    ``total(p_dot)`` is the centroids' total time derivative for UAV velocities p_dot.
+    ``total(p_dot)`` is the centroids' total time derivative for UAV velocities p_dot. dc/dp's
+    non-zeros are ``entries`` (rows, columns, values; repeated places add up), and ``jacobian``
+    the matrix, built when first asked for (scipy's constructors cost more than the integrals).
     """
 
     partial: NDArray[np.float64]
-    jacobian: sp.csr_matrix
+    entries: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
+
+    @cached_property
+    def jacobian(self) -> sp.csr_matrix:
+        n = self.partial.shape[0]
+        rows, cols, values = self.entries
+        return sp.csr_matrix((values, (rows, cols)), shape=(2 * n, 2 * n))
 
     def total(self, point_velocity: ArrayLike) -> NDArray[np.float64]:
         p_dot = np.asarray(point_velocity, dtype=float).reshape(-1)
@@ -166,53 +212,33 @@ def centroid_derivatives(
     tess = result.tessellation
     partial = np.zeros((n, 2))
     if tess is None or n == 0:
-        return CentroidDerivatives(partial, sp.csr_matrix((2 * n, 2 * n)))
+        none = np.zeros(0, dtype=np.int64)
+        return CentroidDerivatives(partial, (none, none, np.zeros(0)))
     rows = result.distinct if result.distinct is not None else np.arange(n)
-    d = tess.sites.shape[0]
-    mass = result.mass[rows]
-    inv_m = np.divide(1.0, mass, out=np.zeros(d), where=mass > 0)
-    mean = density.mean_array
-    c = result.raw_centroid[rows] - mean
-    p = tess.sites - mean
-    mu_dot = np.asarray(mean_velocity, dtype=float).reshape(2)
-
-    # dc/dt: the region's outline and the density's motion, over every boundary segment.
-    keep = np.any(tess.edge_a != tess.edge_b, axis=1)
-    on_region = np.arange(keep.size) < tess.region_pieces
-    a, b, owner, on_region = tess.edge_a[keep], tess.edge_b[keep], tess.edge_owner[keep], on_region[keep]
-    seg = segment_moments(a, b, density)
-    vn_a = np.full(a.shape[0], -(seg.normal @ mu_dot))
-    vn_b = vn_a.copy()
-    if boundary_velocity is not None and on_region.any():
-        vn_a[on_region] += np.sum(boundary_velocity(a[on_region]) * seg.normal[on_region], axis=1)
-        vn_b[on_region] += np.sum(boundary_velocity(b[on_region]) * seg.normal[on_region], axis=1)
-    beta = (vn_b - vn_a) / (seg.tb - seg.ta)
-    alpha = vn_a - beta * seg.ta
-    flux = seg.weighted(c[owner], alpha, beta)
-    moved = np.stack([np.bincount(owner, weights=flux[:, k], minlength=d) for k in (0, 1)], axis=1)
-    partial_d = np.where(mass[:, None] > 0, mu_dot + inv_m[:, None] * moved, 0.0)
-
-    # dc/dp: each Voronoi edge moves with the two sites it separates.
-    vkeep = np.any(tess.voronoi_a != tess.voronoi_b, axis=1)
-    i, j = tess.voronoi_left[vkeep], tess.voronoi_right[vkeep]
-    vseg = segment_moments(tess.voronoi_a[vkeep], tess.voronoi_b[vkeep], density)
-    gap = np.hypot(*(tess.sites[j] - tess.sites[i]).T)
-    si, sj = inv_m[i] / gap, inv_m[j] / gap
-    blocks = [
-        (i, j, -si[:, None, None] * vseg.outer(c[i], p[j])),
-        (i, i, si[:, None, None] * vseg.outer(c[i], p[i])),
-        (j, i, -sj[:, None, None] * vseg.outer(c[j], p[i])),
-        (j, j, sj[:, None, None] * vseg.outer(c[j], p[j])),
-    ]
-    out_rows, out_cols, values = [], [], []
-    for r, col, block in blocks:
-        for ax in (0, 1):
-            for bx in (0, 1):
-                out_rows.append(2 * rows[r] + ax)
-                out_cols.append(2 * rows[col] + bx)
-                values.append(block[:, ax, bx])
-    jacobian = sp.coo_matrix(
-        (np.concatenate(values), (np.concatenate(out_rows), np.concatenate(out_cols))), shape=(2 * n, 2 * n)
-    ).tocsr()
+    region_a, region_b = tess.edge_a[: tess.region_pieces], tess.edge_b[: tess.region_pieces]
+    if boundary_velocity is not None and tess.region_pieces:
+        both = boundary_velocity(np.concatenate([region_a, region_b]))  # one call for both ends
+        outline_a, outline_b = both[: tess.region_pieces], both[tess.region_pieces :]
+    else:
+        outline_a = outline_b = np.zeros((tess.region_pieces, 2))
+    partial_d, out_r, out_c, values = _derivatives_kernel(
+        np.ascontiguousarray(tess.edge_a, dtype=np.float64),
+        np.ascontiguousarray(tess.edge_b, dtype=np.float64),
+        np.ascontiguousarray(tess.edge_owner, dtype=np.int64),
+        int(tess.region_pieces),
+        np.ascontiguousarray(outline_a, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(outline_b, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(tess.voronoi_a, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(tess.voronoi_b, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(tess.voronoi_left, dtype=np.int64),
+        np.ascontiguousarray(tess.voronoi_right, dtype=np.int64),
+        np.ascontiguousarray(tess.sites, dtype=np.float64),
+        np.ascontiguousarray(result.raw_centroid[rows] - density.mean_array, dtype=np.float64),
+        np.ascontiguousarray(result.mass[rows], dtype=np.float64),
+        density.mean_array,
+        density.sigma_array,
+        np.asarray(mean_velocity, dtype=np.float64).reshape(2),
+        np.ascontiguousarray(rows, dtype=np.int64),
+    )
     partial[rows] = partial_d
-    return CentroidDerivatives(partial, jacobian)
+    return CentroidDerivatives(partial, (out_r, out_c, values))
