@@ -117,8 +117,19 @@ class RegionFrame(Strict):
     geojson: str = Field(min_length=1, description="GeoJSON file of the outline (lon/lat), relative to the fleet file")
 
 
+class RegionReshape(Strict):
+    seed: int = Field(ge=0, le=MAX_SEED, description="seed of the draw: one seed, one flood")
+    jitter_m: NonNegativeFloat = Field(
+        default=25.0, le=MAX_COORDINATE_M, description="each vertex moved by at most this much, m"
+    )
+
+
 class RegionConfig(Strict):
     polygon: list[Point] | None = Field(default=None, description="vertices [x, y] in metres, ENU, of D(0)")
+    reshape: RegionReshape | None = Field(
+        default=None,
+        description="another flood of the same kind: every vertex of polygon moved at random, within jitter_m",
+    )
     geojson: str | None = Field(
         default=None, description="the flood as a GeoJSON file (lon/lat, holes allowed), relative to the fleet file"
     )
@@ -169,6 +180,8 @@ class RegionConfig(Strict):
             )
         if self.frames is not None and not self.frames:
             raise ValueError("region.frames: at least one outline")
+        if self.reshape is not None and self.polygon is None:
+            raise ValueError("region.reshape moves the vertices of region.polygon: give polygon, not geojson or frames")
         return self
 
     @field_validator("vertex_speed")
@@ -870,6 +883,14 @@ def load_fleet(path: str | Path, overrides: Sequence[str] = ()) -> FleetConfig:
         problem = sigma_problem(config, max(motion.polygon_at(t)[0].length for t in times))
         if problem is not None:
             raise ConfigError(_blame(str(path), "density.sigma", keys), "density.sigma", problem)
+    reshape = config.region.reshape
+    if reshape is not None and config.region.polygon is not None:  # a flood that cannot be drawn: now
+        import numpy as np  # here, not above: `gcs --version` imports this module too
+
+        from gcs.regions import reshaped_polygon
+
+        vertices = np.array(config.region.polygon, dtype=float)
+        reshaped_polygon(vertices, reshape.jitter_m, reshape.seed, _blame(str(path), "region.reshape", keys))
     return config
 
 

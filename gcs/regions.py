@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
+from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.config import ConfigError, FleetConfig
@@ -20,8 +22,11 @@ def build_region(config: FleetConfig, horizon_s: float, source: str = "fleet fil
     """D(t) for the whole run; a bad GeoJSON file is a ``ConfigError`` naming its key."""
     region = config.region
     if region.polygon is not None:
+        vertices = np.array(region.polygon, dtype=float)
+        if region.reshape is not None:
+            vertices = reshaped_polygon(vertices, region.reshape.jitter_m, region.reshape.seed, source)
         return MovingPolygon.random(
-            np.array(region.polygon, dtype=float),
+            vertices,
             speed_range=(region.vertex_speed[0], region.vertex_speed[1]),
             redraw_s=region.redraw_s,
             horizon_s=horizon_s + region.redraw_s,
@@ -43,6 +48,28 @@ def build_region(config: FleetConfig, horizon_s: float, source: str = "fleet fil
         return FramedRegion([item.t for item in region.frames or []], outlines)
     except GeoJsonError as err:
         raise ConfigError(source, "region.frames", str(err)) from None
+
+
+RESHAPE_TRIES = 1000  # draws of a reshaped flood before giving up on a valid one
+
+
+def reshaped_polygon(
+    vertices: NDArray[np.float64], jitter_m: float, seed: int, source: str = "fleet file"
+) -> NDArray[np.float64]:
+    """``region.reshape``: the polygon with every vertex moved by a random offset, uniform in a
+    disc of radius ``jitter_m``, drawn from ``seed``; drawn again (the same generator's next draws)
+    until the polygon is valid (no crossing or touching edges), so that a seed is one flood."""
+    rng = np.random.default_rng(seed)
+    for _ in range(RESHAPE_TRIES):
+        radius = jitter_m * np.sqrt(rng.uniform(0.0, 1.0, len(vertices)))
+        angle = rng.uniform(0.0, 2.0 * math.pi, len(vertices))
+        moved = vertices + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        polygon = shapely.polygons(moved)
+        if shapely.is_valid(polygon) and polygon.area > 1e-9 * polygon.length**2:
+            return moved
+    raise ConfigError(
+        source, "region.reshape", f"no valid polygon in {RESHAPE_TRIES} draws: jitter_m {jitter_m:g} is too large"
+    )
 
 
 FENCE_REFRESH_S = 0.5
