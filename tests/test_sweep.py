@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gcs.config import ConfigError
+from gcs.config import ConfigError, load_fleet
 from gcs.sweep import (
     ERROR_COLUMN,
     KEY_COLUMN,
@@ -205,3 +205,17 @@ def test_gcs_sweep_report_writes_the_tables_and_the_plots(tmp_path):
     written = sorted(p.name for p in (tmp_path / "rep").iterdir())
     assert written == ["axis-disturbance.amplitude.png", "by-controller.png", "report.md"]
     assert "## tracking_error_m.settled_rms" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def test_the_shipped_sweep_files_are_valid():
+    """The sweep files of examples/sweeps/ (docs/results.md's) load, and their first and last runs'
+    fleet files are valid (the axes' keys and values, the reshaped floods)."""
+    shipped = sorted((ROOT / "examples" / "sweeps").glob("*.yaml"))
+    assert shipped
+    for path in shipped:
+        spec = load_sweep(path)
+        base = path.parent / spec.base
+        assert base.is_file(), path
+        points = sweep_points(spec)
+        for point in (points[0], points[-1]):
+            load_fleet(base, point.overrides(spec.set))
