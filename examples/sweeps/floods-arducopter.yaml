@@ -15,7 +15,7 @@ set:
   controller.basis.amplitude: 0.036
 seeds: 3
 axes:
-  controller.kind: [fatii, fatii_ff, tvd, proportional]
+  controller.kind: [fatii, proportional, fatii_ff, tvd]
   region.reshape.seed: {range: [0, 49, 1]}
   disturbance.amplitude: [0, 5, 20]
 out: ../../runs/floods-arducopter.parquet
