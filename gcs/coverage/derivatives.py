@@ -66,7 +66,7 @@ def segment_moment(
     ua, va = (ax - mean[0]) / sigma[0], (ay - mean[1]) / sigma[1]  # standard coordinates
     ub, vb = (bx - mean[0]) / sigma[0], (by - mean[1]) / sigma[1]
     length = math.hypot(ub - ua, vb - va)
-    dx, dy = (ub - ua) / length, (vb - va) / length  # the edge's geometry, as integrals.edge_geometry
+    dx, dy = (ub - ua) / length, (vb - va) / length  # direction, distance h, along-line tA, tB
     h = ua * dy - va * dx
     ta = ua * dx + va * dy
     tb = ta + length

@@ -61,25 +61,9 @@ class StandardMoments:
     second: NDArray[np.float64]
 
 
-def normal_pdf(t: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.exp(-0.5 * t * t) * _INV_SQRT_2PI
-
-
 def normal_cdf_difference(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Phi(b) - Phi(a) for a <= b, elementwise, without cancellation in the tails (``_cdf_difference``)."""
     return _cdf_differences(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
-
-
-def edge_geometry(
-    a: NDArray[np.float64], b: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Direction d, signed distance h, and along-line coordinates tA, tB of edges A -> B."""
-    ab = b - a
-    length = np.hypot(ab[:, 0], ab[:, 1])
-    d = ab / length[:, None]
-    h = a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]
-    ta = a[:, 0] * d[:, 0] + a[:, 1] * d[:, 1]
-    return d, h, ta, ta + length
 
 
 def standard_moments(
