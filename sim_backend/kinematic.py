@@ -10,9 +10,11 @@ down; a UAV taking off climbs from the pad to its altitude and then flies on vel
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -153,19 +155,63 @@ class KinematicFleet:
 
     def _drain(self, dt: float, airborne: NDArray[np.bool_], touched_down: NDArray[np.bool_]) -> None:
         """Airborne UAVs spend energy (the fleet's power model); those on a pad charge."""
-        speed = np.hypot(self.velocity[:, 0], self.velocity[:, 1])
-        used = self.power.energy_wh(dt, speed) / self.power.capacity_wh
-        self.soc = np.where(airborne, np.maximum(0.0, self.soc - used), self.soc)
-        landed_aboard = self.aboard & ~airborne
-        if landed_aboard.any() or self._pads.holders or self._pads.queue:
-            self.on_pad = self._pads.allocate(landed_aboard, self.soc, touched_down)
+        power = self.power
+        landed_aboard = _spend(
+            dt, self.velocity, airborne, self.aboard, self.soc, power.hover_w, power.drag, power.capacity_wh
+        )
+        if landed_aboard or self._pads.holders or self._pads.queue:
+            self.on_pad = self._pads.allocate(self.aboard & ~airborne, self.soc, touched_down)
         elif self.on_pad.any():  # the last one took off
             self.on_pad = np.zeros_like(self.on_pad)
-        charging = self.on_pad
-        self._on_pad_s = np.where(charging, self._on_pad_s + dt, 0.0)
-        if not charging.any():
-            return
-        if self.charge.swap_time_s is not None:
-            self.soc[charging & (self._on_pad_s >= self.charge.swap_time_s)] = 1.0
+        swap = self.charge.swap_time_s
+        _charge(
+            dt, self.on_pad, self._on_pad_s, self.soc, math.nan if swap is None else swap, self.charge.charge_time_s
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _spend(
+    dt: float,
+    velocity: NDArray[np.float64],
+    airborne: NDArray[np.bool_],
+    aboard: NDArray[np.bool_],
+    soc: NDArray[np.float64],
+    hover_w: float,
+    drag: float,
+    capacity_wh: float,
+) -> bool:
+    """Each airborne row spends PowerModel's P(v) = hover_w (1 + drag v^2) for dt (in place on
+    ``soc``, not below 0); whether any row is landed aboard (for the pads). Compiled, as the
+    plant: a dozen numpy calls on a few rows, every tick."""
+    landed_aboard = False
+    for i in range(soc.shape[0]):
+        if airborne[i]:
+            v = math.hypot(velocity[i, 0], velocity[i, 1])
+            left = soc[i] - hover_w * (1.0 + drag * v * v) * dt / 3600.0 / capacity_wh
+            soc[i] = 0.0 if left < 0.0 else left
+        elif aboard[i]:
+            landed_aboard = True
+    return landed_aboard
+
+
+@numba.njit(cache=True, nogil=True)
+def _charge(
+    dt: float,
+    on_pad: NDArray[np.bool_],
+    on_pad_s: NDArray[np.float64],
+    soc: NDArray[np.float64],
+    swap_time_s: float,
+    charge_time_s: float,
+) -> None:
+    """Rows on a pad charge (in place): full after swap_time_s on it (a swap; NaN: none), else
+    linearly over charge_time_s; ``on_pad_s`` is how long each has been on its pad."""
+    for i in range(soc.shape[0]):
+        if not on_pad[i]:
+            on_pad_s[i] = 0.0
+            continue
+        on_pad_s[i] += dt
+        if swap_time_s == swap_time_s:
+            if on_pad_s[i] >= swap_time_s:
+                soc[i] = 1.0
         else:
-            self.soc[charging] = np.minimum(1.0, self.soc[charging] + dt / self.charge.charge_time_s)
+            soc[i] = min(1.0, soc[i] + dt / charge_time_s)

@@ -148,6 +148,7 @@ class VehiclePlant:
         self._uncapped = bool(np.isinf(self._max_speed).all())
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
+        self._just_landed = np.zeros(n, dtype=bool)  # scratch: who touched down in this step
         self.surface_velocity = np.zeros((n, 2))  # what a row standing on a moving deck moves with
         self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
         self._track_p = np.zeros(n, dtype=complex)
@@ -276,58 +277,17 @@ class VehiclePlant:
             _fall_due(i, now, self.setpoint, self._queue_due, self._queue_sp, self._queue_head, self._queue_len)
 
     def _ideal_step(self, h: float, drift: NDArray[np.float64], rows: NDArray[np.bool_]) -> None:
-        """One exact step of h seconds for ``rows``; ``drift`` is the wind's displacement over it."""
-        law = self.law
-        if (rows is self._every or rows.all()) and (law == _VELOCITY).all() and not self._tracking.any():  # usual
-            v = self.setpoint
-            if not self._uncapped:
-                speed = np.hypot(v[:, 0], v[:, 1])
-                v = v.copy()
-                v[:, :2] *= np.minimum(1.0, self._max_speed / np.maximum(speed, 1e-12))[:, None]
-            self.velocity = v.copy()
-            ground = v.copy()
-            ground[:, :2] += drift / h
-            self.ground_velocity = ground
-            self.position += ground * h
-            np.maximum(self.position[:, 2], 0.0, out=self.position[:, 2])
-            return
-        grounded = rows & (law == Law.GROUND)
-        cruising = rows & (law == Law.CRUISE)
-        flying = rows & (law == Law.VELOCITY)
-        climbing = rows & (law == Law.CLIMB)
-        descending = rows & (law == Law.DESCEND)
-        holding = rows & (law == Law.HOLD)
-        z = self.position[:, 2]
-        gap = self.target_altitude - z
-        v = np.zeros((self.n, 3))
-        v[flying] = self.setpoint[flying]
-        speed = np.hypot(v[:, 0], v[:, 1])
-        over = flying & (speed > self._max_speed)
-        v[over, :2] *= (self._max_speed[over] / speed[over])[:, None]
-        v[climbing, 2] = np.clip(gap[climbing] / h, -self._climb_rate[climbing], self._climb_rate[climbing])
-        v[holding, 2] = np.clip(gap[holding], -1.0, 1.0)
-        v[descending, 2] = np.maximum(-self._descent_rate[descending], -z[descending] / h)
-        v[cruising] = self.cruise[cruising]
-        tracked = rows & self._tracking & ~grounded
-        v[tracked, 0], v[tracked, 1] = self._track_v[tracked].real, self._track_v[tracked].imag
-        ground = v.copy()
-        airborne = rows & ~grounded & ~cruising
-        ground[airborne, :2] += drift / h
-        self.velocity[rows] = v[rows]
-        self.ground_velocity[rows] = ground[rows]
-        self.position[rows] += ground[rows] * h
-        if tracked.any():  # exactly over the target
-            target = self._track_p[tracked] + self._track_v[tracked] * h
-            self.position[tracked, 0], self.position[tracked, 1] = target.real, target.imag
-            self._track_p[tracked] = target
-        below = rows & (self.position[:, 2] <= 1e-9) & ~cruising
-        self.position[below, 2] = 0.0
-        landed = below & descending
-        self.touched_down |= landed
-        self.landed |= landed  # an ideal autopilot declares its landing at once
-        self.on_ground[rows] = below[rows]
-        for i in np.flatnonzero(landed):
-            self.set_law(int(i), Law.GROUND)
+        """One exact step of h seconds for ``rows``; ``drift`` is the wind's displacement over it.
+        Compiled (``_ideal_rows``): as numpy, thirty calls on arrays of a few rows were most of
+        the mock's time in a fleet whose UAVs take turns on the boat."""
+        if _ideal_rows(
+            h, float(drift[0]), float(drift[1]), rows, self.law, self.setpoint, self._max_speed, self._climb_rate,
+            self._descent_rate, self.cruise, self._tracking, self._track_p, self._track_v, self.target_altitude,
+            self.position, self.velocity, self.ground_velocity, self.on_ground, self.touched_down, self.landed,
+            self._just_landed,
+        ):  # fmt: skip
+            for i in np.flatnonzero(self._just_landed):
+                self.set_law(int(i), Law.GROUND)
 
     def _dynamic_steps(self, now: float, dt: float, wind_t: float, rows: NDArray[np.intp]) -> None:
         """The profiles' loops (sim_backend.profiles) for ``rows``, in steps of 1 / physics_hz."""
@@ -365,6 +325,73 @@ class VehiclePlant:
         for i in np.flatnonzero(out).tolist():  # the land detector fired
             self.landed[i] = True
             self.set_law(i, Law.GROUND)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ideal_rows(
+    h, drift_x, drift_y, rows, law, setpoint, max_speed, climb_rate, descent_rate, cruise, tracking, track_p,
+    track_v, target_altitude, position, velocity, ground_velocity, on_ground, touched_down, landed, just_landed,
+):  # fmt: skip
+    """One exact step of h s for the ideal ``rows``: p' = u + xi (eq. 1), the drift (wind
+    displacement) spread over the step, per motion law; speeds capped at each row's top speed.
+    Writes the plant's arrays in place; ``just_landed`` is who touched down descending (an ideal
+    land detector fires at once), and whether anyone did is returned. The usual tick (every
+    row flying on velocity, none tracking) clamps only below the ground, as it always has."""
+    n = law.shape[0]
+    usual = True
+    for i in range(n):
+        if not rows[i] or law[i] != _VELOCITY or tracking[i]:
+            usual = False
+            break
+    wind_x, wind_y = drift_x / h, drift_y / h
+    anyone = False
+    for i in range(n):
+        just_landed[i] = False
+        if not rows[i]:
+            continue
+        mode = law[i]
+        z = position[i, 2]
+        vx = vy = vz = 0.0
+        if mode == _VELOCITY:
+            vx, vy, vz = setpoint[i, 0], setpoint[i, 1], setpoint[i, 2]
+            speed = math.hypot(vx, vy)
+            if speed > max_speed[i]:
+                scale = max_speed[i] / speed
+                vx, vy = vx * scale, vy * scale
+        elif mode == _CLIMB:
+            vz = min(max((target_altitude[i] - z) / h, -climb_rate[i]), climb_rate[i])
+        elif mode == _HOLD:
+            vz = min(max(target_altitude[i] - z, -1.0), 1.0)
+        elif mode == _DESCEND:
+            vz = max(-descent_rate[i], -z / h)
+        elif mode == _CRUISE:
+            vx, vy, vz = cruise[i, 0], cruise[i, 1], cruise[i, 2]
+        tracked = tracking[i] and mode != _GROUND
+        if tracked:
+            vx, vy = track_v[i].real, track_v[i].imag
+        gx, gy = vx, vy
+        if mode != _GROUND and mode != _CRUISE:
+            gx, gy = vx + wind_x, vy + wind_y
+        velocity[i, 0], velocity[i, 1], velocity[i, 2] = vx, vy, vz
+        ground_velocity[i, 0], ground_velocity[i, 1], ground_velocity[i, 2] = gx, gy, vz
+        position[i, 0] += gx * h
+        position[i, 1] += gy * h
+        position[i, 2] += vz * h
+        if usual:
+            position[i, 2] = max(position[i, 2], 0.0)
+            continue
+        if tracked:  # exactly over the target
+            target = track_p[i] + track_v[i] * h
+            position[i, 0], position[i, 1] = target.real, target.imag
+            track_p[i] = target
+        below = position[i, 2] <= 1e-9 and mode != _CRUISE
+        if below:
+            position[i, 2] = 0.0
+        on_ground[i] = below
+        if below and mode == _DESCEND:
+            touched_down[i] = landed[i] = just_landed[i] = True
+            anyone = True
+    return anyone
 
 
 @numba.njit(cache=True, nogil=True)
