@@ -43,7 +43,9 @@ def fence_polygon(region: BaseGeometry, margin_m: float) -> BaseGeometry:
 def boundary_segments(polygon: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Every edge of the polygon's rings (exteriors and holes, of every part) as a -> b, (S, 2)
     each, oriented with the inside on the left (exteriors anticlockwise, holes clockwise)."""
-    rings = shapely.get_rings(shapely.orient_polygons(polygon))
+    # Part by part: get_rings gives nothing for a MultiPolygon (a flood split in two, a GeoJSON
+    # fence of several parts), which left such a fence without walls.
+    rings = shapely.get_rings(shapely.get_parts(shapely.orient_polygons(polygon)))
     xy, ring = shapely.get_coordinates(rings, return_index=True)
     same = ring[1:] == ring[:-1]  # consecutive vertices of one ring: an edge
     return xy[:-1][same], xy[1:][same]
@@ -136,6 +138,17 @@ def outside_distance(points: NDArray[np.float64], polygon: BaseGeometry) -> NDAr
     return np.where(shapely.contains_xy(polygon, points[:, 0], points[:, 1]), 0.0, shapely.distance(polygon, xy))
 
 
+def fence_outside(points: NDArray[np.float64], shape: FenceShape, rows: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """How far each point (m, 2) of ``rows`` (m,) is outside the fence's polygon, m (0 inside or on
+    it, and for the other rows): a fence of up to DENSE_SEGMENTS segments in one compiled pass
+    (even-odd over its rings, and the nearest segment), a larger one as ``outside_distance``."""
+    if shape.tree is None and shape.a.shape[0]:
+        return _dense_outside(np.ascontiguousarray(points, dtype=np.float64), rows, shape.a, shape.b)
+    out = np.zeros(points.shape[0])
+    out[rows] = outside_distance(points[rows], shape.polygon)
+    return out
+
+
 def outside_band(altitude: NDArray[np.float64], low: float, high: float) -> NDArray[np.float64]:
     """How far each altitude is outside [low, high], m (0 within)."""
     altitude = np.asarray(altitude, dtype=float)
@@ -194,3 +207,25 @@ def _dense_walls(points, a, b, reach):
         if not fill:
             rows, normal, distance = np.empty(w, np.int64), np.empty((w, 2)), np.empty(w)
     return rows, normal, distance
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense_outside(points, rows, a, b):
+    """fence_outside for a fence of few segments: 0 for a point inside by the even-odd rule over
+    the rings' edges, else its distance to the nearest segment (0 on the boundary, as GEOS's)."""
+    m, count = points.shape[0], a.shape[0]
+    out = np.zeros(m)
+    for i in range(m):
+        if not rows[i]:
+            continue
+        x, y = points[i, 0], points[i, 1]
+        crossings = False
+        nearest = np.inf
+        for k in range(count):
+            gx, gy = _nearest_on_segment(x, y, a[k, 0], a[k, 1], b[k, 0], b[k, 1])
+            nearest = min(nearest, math.hypot(gx, gy))
+            spans = (a[k, 1] > y) != (b[k, 1] > y)
+            if spans and x < a[k, 0] + (y - a[k, 1]) * (b[k, 0] - a[k, 0]) / (b[k, 1] - a[k, 1]):
+                crossings = not crossings
+        out[i] = 0.0 if crossings else nearest
+    return out

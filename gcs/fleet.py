@@ -26,9 +26,9 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
-from gcs.fence import FenceShape, fence_walls, outside_band, outside_distance
+from gcs.fence import FenceShape, fence_outside, fence_walls, outside_band
 from gcs.regions import Fence
-from gcs.separation import closest_approach, limit_to_buffered_cells
+from gcs.separation import close_pairs, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
 from gcs.takeoff import CLIMBED_M, transit_layer
 from gcs.vehicles.base import Backend, Flight, UsvTelemetry
@@ -476,8 +476,7 @@ class FleetManager:
             self._breaches(t, positions, tel.altitude, airborne, events)
         fence_out = band_out = None
         if self.fence is not None and fence_shape is not None:
-            polygon = fence_shape.polygon
-            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, polygon, events)
+            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, fence_shape, events)
         gap = positions - target
         return TickRecord(
             t=t,
@@ -548,22 +547,14 @@ class FleetManager:
     ) -> None:
         """A pair of airborne UAVs closer than the separation in the plane and within
         ALTITUDE_GAP_M in altitude: an event when it begins (and not again until it has ended)."""
-        up = np.flatnonzero(airborne)
         now: set[tuple[int, int]] = set()
-        if up.size >= 2:
-            a, b, d = closest_approach(positions[up])
-            close = d < 2.0 * self.separation_radius
-            if close.any():
-                close &= np.abs(altitude[up[a]] - altitude[up[b]]) < ALTITUDE_GAP_M
-            pairs = (
-                zip(up[a[close]].tolist(), up[b[close]].tolist(), d[close].tolist(), strict=True) if close.any() else ()
-            )
-            for i, j, gap in pairs:
-                now.add((i, j))
-                if (i, j) not in self._breaching:
-                    phases = f"{Phase(int(self.phase[i])).label}/{Phase(int(self.phase[j])).label}"
-                    detail = f"{self.ids[i]} and {self.ids[j]} {gap:.1f} m apart ({phases})"
-                    events.append(Event(t, "", "separation_breach", detail))
+        first, second, apart = close_pairs(positions, airborne, altitude, 2.0 * self.separation_radius, ALTITUDE_GAP_M)
+        for i, j, gap in zip(first.tolist(), second.tolist(), apart.tolist(), strict=True):
+            now.add((i, j))
+            if (i, j) not in self._breaching:
+                phases = f"{Phase(int(self.phase[i])).label}/{Phase(int(self.phase[j])).label}"
+                detail = f"{self.ids[i]} and {self.ids[j]} {gap:.1f} m apart ({phases})"
+                events.append(Event(t, "", "separation_breach", detail))
         self._breaching = now
 
     def _keep_apart(
@@ -720,7 +711,7 @@ class FleetManager:
         positions: NDArray[np.float64],
         altitude: NDArray[np.float64],
         airborne: NDArray[np.bool_],
-        polygon: BaseGeometry,
+        fence: FenceShape,
         events: list[Event],
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """How far each airborne UAV is outside the fence's polygon, and each UAV held to its
@@ -728,12 +719,7 @@ class FleetManager:
         goes out and when it is back (``fence_breach``/``fence_return``, ``altitude_breach``/
         ``altitude_return``)."""
         assert self.fence is not None
-        n = positions.shape[0]
-        out = np.zeros(n)
-        inside = shapely.contains_xy(polygon, positions[:, 0], positions[:, 1])
-        away = np.flatnonzero(airborne & ~inside)
-        if away.size:  # the distance only of those outside (most ticks: none)
-            out[away] = outside_distance(positions[away], polygon)
+        out = fence_outside(positions, fence, airborne)
         held = airborne & in_phases(self.phase, COVERING, RETURNING, WAITING)
         band = np.where(held, outside_band(altitude, self.fence.low, self.fence.high), 0.0)
         for now, before, far, kind, what in (

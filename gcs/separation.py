@@ -293,6 +293,46 @@ def closest_approach(positions: NDArray[np.float64]) -> tuple[NDArray[np.intp], 
     return a, b, np.hypot(gap[:, 0], gap[:, 1])
 
 
+def close_pairs(
+    positions: NDArray[np.float64],
+    airborne: NDArray[np.bool_],
+    altitude: NDArray[np.float64],
+    within_m: float,
+    layer_m: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """The pairs (i < j) of ``airborne`` rows closer than ``within_m`` in the plane and than
+    ``layer_m`` in altitude, and their distances in the plane: a separation breach. One
+    compiled pass (closest_approach and a few masks were 20 us of every tick)."""
+    return _close_pairs(
+        np.ascontiguousarray(positions, dtype=np.float64), airborne, altitude, float(within_m), float(layer_m)
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _close_pairs(positions, airborne, altitude, within_m, layer_m):  # fmt: skip
+    m = positions.shape[0]
+    count = 0
+    first = np.empty(0, np.intp)
+    second = np.empty(0, np.intp)
+    apart = np.empty(0)
+    for fill in range(2):
+        for i in range(m):
+            if not airborne[i]:
+                continue
+            for j in range(i + 1, m):
+                if not airborne[j]:
+                    continue
+                d = math.hypot(positions[j, 0] - positions[i, 0], positions[j, 1] - positions[i, 1])
+                if d < within_m and abs(altitude[i] - altitude[j]) < layer_m:
+                    if fill:
+                        first[count], second[count], apart[count] = i, j, d
+                    count += 1
+        if not fill:
+            first, second, apart = np.empty(count, np.intp), np.empty(count, np.intp), np.empty(count)
+            count = 0
+    return first, second, apart
+
+
 @lru_cache(maxsize=64)
 def _ordered_pairs(m: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Every (i, j), i != j, of m rows (kept: asked for every tick, for a handful of sizes)."""

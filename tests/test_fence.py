@@ -18,7 +18,7 @@ from gcs.control.basis import FourierBasis
 from gcs.control.fatii import FatiiController
 from gcs.control.saturation import saturate
 from gcs.coverage.geojson import enu_to_geojson
-from gcs.fence import FenceShape, fence_polygon, fence_walls, outside_band, outside_distance
+from gcs.fence import FenceShape, fence_outside, fence_polygon, fence_walls, outside_band, outside_distance
 from gcs.geodesy import LocalFrame
 from gcs.inspection import inspect_recording
 from gcs.runner import RunOptions, run_fleet
@@ -110,6 +110,32 @@ def test_a_large_fence_finds_the_same_walls_through_its_tree():
 
     found = walls(shape)
     assert len(found) > 40 and found == walls(dense)
+
+
+def test_a_fence_of_two_parts_has_walls_in_both():
+    """A MultiPolygon fence (a flood split in two, a GeoJSON fence of several parts): every
+    part's boundary holds (it once gave no segments at all)."""
+    two = shapely.MultiPolygon([ELL, shapely.box(150, 0, 200, 80)])
+    rows, normal, distance = fence_walls(np.array([[95.0, 25.0], [195.0, 40.0]]), two, reach=np.array([10.0, 10.0]))
+    assert rows.tolist() == [0, 1]
+    np.testing.assert_allclose(normal, [[1.0, 0.0], [1.0, 0.0]])
+    np.testing.assert_allclose(distance, [5.0, 5.0])
+
+
+def test_the_compiled_outside_distance_is_geos_s():
+    """fence_outside (compiled, even-odd) against outside_distance (GEOS) on fences with holes,
+    of two parts and grown by a margin, at random points, some rows skipped (they are 0)."""
+    rng = np.random.default_rng(11)
+    holed = shapely.Polygon(SQUARE.exterior.coords, [[(30, 30), (30, 60), (60, 60), (60, 30)]])
+    two = shapely.MultiPolygon([ELL, shapely.box(150, 0, 200, 80)])
+    for polygon in (SQUARE, ELL, holed, two, fence_polygon(ELL, 15.0)):
+        shape = FenceShape.of(polygon)
+        points = rng.uniform(-40.0, 240.0, (400, 2))
+        rows = rng.random(400) < 0.8
+        got = fence_outside(points, shape, rows)
+        want = np.where(rows, outside_distance(points, polygon), 0.0)
+        np.testing.assert_allclose(got, want, atol=1e-9)
+        assert (got[rows] > 0.0).any() and (got[rows] == 0.0).any()
 
 
 def test_outside_distances_and_the_band():

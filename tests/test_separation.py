@@ -13,6 +13,7 @@ from gcs.separation import (
     Stopping,
     braking_speed,
     buffered_cell_faces,
+    close_pairs,
     closest_approach,
     closest_feasible,
     limit_to_buffered_cells,
@@ -110,6 +111,21 @@ def test_closest_approach_lists_every_pair_once():
     a, b, d = closest_approach(np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]]))
     assert list(zip(a.tolist(), b.tolist(), strict=True)) == [(0, 1), (0, 2), (1, 2)]
     np.testing.assert_allclose(d, [5.0, 1.0, math.hypot(3.0, 3.0)])
+
+
+def test_close_pairs_are_the_airborne_pairs_within_the_separation_and_a_layer():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        n = int(rng.integers(0, 12))
+        position, altitude = rng.uniform(0.0, 20.0, (n, 2)), rng.choice([20.0, 21.0, 30.0], n)
+        airborne = rng.random(n) < 0.8
+        first, second, apart = close_pairs(position, airborne, altitude, 6.0, 3.0)
+        a, b, d = closest_approach(position)
+        want = airborne[a] & airborne[b] & (d < 6.0) & (np.abs(altitude[a] - altitude[b]) < 3.0)
+        assert list(zip(first.tolist(), second.tolist(), strict=True)) == list(
+            zip(a[want].tolist(), b[want].tolist(), strict=True)
+        )
+        np.testing.assert_array_equal(apart, d[want])
 
 
 def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path):
