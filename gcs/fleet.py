@@ -26,12 +26,12 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
-from gcs.fence import FenceShape, fence_outside, fence_walls, outside_band
+from gcs.fence import FenceShape, _dense_walls, fence_outside, fence_walls, outside_band
 from gcs.regions import Fence
-from gcs.separation import close_pairs, limit_to_buffered_cells
+from gcs.separation import _held_in_cells, close_pairs, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
 from gcs.takeoff import CLIMBED_M, transit_layer
-from gcs.vehicles.base import Backend, Flight, UsvTelemetry
+from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UsvTelemetry
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
@@ -85,6 +85,82 @@ def _not_yielding(
     return others, near
 
 
+@numba.njit(cache=True, nogil=True)
+def _guarded_commands(
+    command, stop_at, cover_rows, controlled, phase, airborne, altitude, cruise, caught_up, band, velocity,
+    predicted, keep_radius, dt, accel, max_speed, braking, usv_position, usv_velocity, swing, dense_walls,
+    fence_a, fence_b, inset, wall_rows, wall_normals, wall_distances,
+):  # fmt: skip
+    """The covering UAVs' commands held (in place) to their buffered cells and the fence, in one
+    compiled pass: the fence's walls at the controlled rows' stopping points (``dense_walls``:
+    from the fence's segments, gcs.fence; else the ``wall_*`` given, rows of the fleet), who the
+    covering UAVs do not yield (``_not_yielding``; one landing is kept clear of as its pad grown
+    by its ``swing``) and gcs.separation's programme for each covering row. Returns the walls
+    (rows of the fleet, normals, distances less ``inset``) and how many covering rows the cells
+    changed."""
+    if dense_walls:
+        m = controlled.shape[0]
+        points, reach = np.empty((m, 2)), np.empty(m)
+        for c in range(m):
+            row = controlled[c]
+            points[c, 0], points[c, 1] = stop_at[row, 0], stop_at[row, 1]
+            # A stop from full speed, and a metre for what a tick misses.
+            reach[c] = max_speed[row] * dt + braking[row] + (1.0 + inset)
+        at, wall_normals, distance = _dense_walls(points, fence_a, fence_b, reach)
+        wall_rows, wall_distances = np.empty(at.shape[0], np.intp), np.empty(at.shape[0])
+        for w in range(at.shape[0]):
+            wall_rows[w], wall_distances[w] = controlled[at[w]], distance[w] - inset
+    k = cover_rows.shape[0]
+    if k == 0 or keep_radius <= 0.0:
+        return wall_rows, wall_normals, wall_distances, 0
+    others, near = _not_yielding(phase, airborne, altitude, cruise, caught_up, cover_rows, band)
+    obstacles, moving, extra = np.empty((others.shape[0], 2)), np.empty((others.shape[0], 2)), np.zeros(others.shape[0])
+    for o in range(others.shape[0]):
+        row = others[o]
+        if phase[row] == LANDING:  # the pad, as it moves, grown by how far the UAV strays from it
+            obstacles[o, 0], obstacles[o, 1] = usv_position[0], usv_position[1]
+            moving[o, 0], moving[o, 1], extra[o] = usv_velocity[0], usv_velocity[1], swing[row]
+        else:
+            obstacles[o, 0], obstacles[o, 1] = stop_at[row, 0], stop_at[row, 1]
+            moving[o, 0], moving[o, 1] = velocity[row, 0], velocity[row, 1]
+    slot = np.full(stop_at.shape[0], -1, np.intp)
+    held, points, drift = np.empty((k, 2)), np.empty((k, 2)), np.empty((k, 2))
+    reaction, own_accel, top = np.full(k, dt), np.empty(k), np.empty(k)
+    for i in range(k):
+        row = cover_rows[i]
+        slot[row] = i
+        held[i, 0], held[i, 1] = command[row, 0], command[row, 1]
+        points[i, 0], points[i, 1] = stop_at[row, 0], stop_at[row, 1]
+        drift[i, 0], drift[i, 1] = velocity[row, 0] - predicted[row, 0], velocity[row, 1] - predicted[row, 1]
+        own_accel[i], top[i] = accel[row], max_speed[row]
+    mine = 0
+    for w in range(wall_rows.shape[0]):
+        mine += slot[wall_rows[w]] >= 0
+    rows, normals, distances = np.empty(mine, np.int64), np.empty((mine, 2)), np.empty(mine)
+    mine = 0
+    for w in range(wall_rows.shape[0]):  # the covering rows' walls, numbered by their place
+        if slot[wall_rows[w]] >= 0:
+            rows[mine], distances[mine] = slot[wall_rows[w]], wall_distances[w]
+            normals[mine, 0], normals[mine, 1] = wall_normals[w, 0], wall_normals[w, 1]
+            mine += 1
+    _held_in_cells(
+        held, points, keep_radius, reaction, own_accel, top, obstacles, near, moving, extra, drift, rows, normals,
+        distances,
+    )  # fmt: skip
+    changed = 0
+    for i in range(k):
+        row = cover_rows[i]
+        if abs(held[i, 0] - command[row, 0]) > 1e-12 or abs(held[i, 1] - command[row, 1]) > 1e-12:
+            changed += 1
+    if changed:
+        for i in range(k):
+            command[cover_rows[i], 0], command[cover_rows[i], 1] = held[i, 0], held[i, 1]
+    return wall_rows, wall_normals, wall_distances, changed
+
+
+_NO_ROWS = np.zeros(0, dtype=np.intp)
+_NO_POINTS = np.zeros((0, 2))
+_NO_WALLS = (_NO_ROWS, _NO_POINTS, np.zeros(0))
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
 # Stopping points are held this far inside the fence: what a tick misses of a drift that changes
 # within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
@@ -447,11 +523,10 @@ class FleetManager:
             sep = self.separation_radius > 0.0 and cover_rows.size > 0
             # Where each would stop if told to now: the separation's and the fence's reference.
             stop_at = positions + pending(self.tail, self._sent, dt) if sep or fence_shape is not None else positions
-            if fence_shape is not None:
-                walls = self._fence_walls(stop_at, controlled, fence_shape, dt)
-            if sep:
-                up = (tel.flight != LANDED) & link_ok
-                self._keep_apart(command, stop_at, cover_rows, dt, up, tel.altitude, tel.velocity, walls, usv_state)
+            if sep or fence_shape is not None:
+                walls = self._guard(
+                    command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape
+                )
             if self.separation_radius > 0.0 and returning.any():
                 up = (tel.flight != LANDED) & link_ok
                 self._homing_apart(command, stop_at, np.flatnonzero(returning), dt, up, tel.altitude, tel.velocity)
@@ -508,6 +583,10 @@ class FleetManager:
             band_out=band_out,
         )
 
+    def _predicted_velocity_all(self) -> NDArray[np.float64]:
+        """_predicted_velocity of every row (n, 2)."""
+        return (self._pulse @ self._sent)[:, 0, :]
+
     def _predicted_velocity(self, rows: NDArray[np.intp]) -> NDArray[np.float64]:
         """The velocity each UAV's response makes of the setpoints sent (sum_m g_m u_(k-m), with
         g_m = tail_(m-1) - tail_m): what it flies now were nothing else moving it."""
@@ -557,55 +636,64 @@ class FleetManager:
                 events.append(Event(t, "", "separation_breach", detail))
         self._breaching = now
 
-    def _keep_apart(
+    def _guard(
         self,
         command: NDArray[np.float64],
         stop_at: NDArray[np.float64],
+        controlled: NDArray[np.intp],
         cover_rows: NDArray[np.intp],
         dt: float,
-        airborne: NDArray[np.bool_],
-        altitude: NDArray[np.float64],
-        velocity: NDArray[np.float64],
-        walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None,
-        usv: UsvTelemetry | None = None,
-    ) -> None:
-        """Hold each covering UAV's command to its buffered Voronoi cell, built on the UAVs'
-        stopping points (gcs.separation), and inside the fence's ``walls`` (rows of the fleet).
-        A UAV landing is kept clear of as the pad (``usv``) grown by how far it has strayed from
-        it lately (``swing``): where it will be is known no better than that when it cannot
-        cancel the disturbance, and the pad moves as the boat does.
+        tel: FleetTelemetry,
+        usv: UsvTelemetry,
+        fence: FenceShape | None,
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None:
+        """The fence's walls at the controlled rows' stopping points, and the covering rows'
+        commands held (in place) to their buffered cells and those walls, in one compiled pass
+        (``_guarded_commands``). Returns the walls as rows of the fleet (None: no fence).
+
+        The buffered cells are built on the UAVs' stopping points (gcs.separation). A UAV landing
+        is kept clear of as the pad (``usv``) grown by how far it has strayed from it lately
+        (``swing``): where it will be is known no better than that when it cannot cancel the
+        disturbance, and the pad moves as the boat does.
         The controller is not told of the cells (it is of the walls): fed back into FATII's
         adaptation (as its speed cap is) or into model_based's history, the held command made a
         fleet started from one point converge worse (arducopter profile, 40 s: FATII 18.2 m settled
         rms against 13.6 m, model_based 43.9 m against 15.9 m; docs/safety.md)."""
-        wanted = command[cover_rows]
-        others, near = _not_yielding(
-            self.phase, airborne, altitude, self.altitude, self.caught_up, cover_rows, ALTITUDE_GAP_M + 1.0
-        )
-        at, moving, extra = stop_at[others], velocity[others], np.zeros(others.size)
-        if usv is not None:
-            onto = self.phase[others] == LANDING
-            if onto.any():
-                at[onto], moving[onto], extra[onto] = usv.position, usv.velocity, self.swing[others[onto]]
-        held = limit_to_buffered_cells(
-            wanted,
-            stop_at[cover_rows],
+        dense = fence is not None and fence.tree is None and fence.a.shape[0] > 0
+        given = _NO_WALLS
+        if fence is not None and not dense:  # a fence of many segments: through its tree
+            rows, normal, distance = self._fence_walls(stop_at, controlled, fence, dt)
+            given = rows.astype(np.intp), np.ascontiguousarray(normal, dtype=np.float64).reshape(-1, 2), distance
+        predicted = self._predicted_velocity_all() if cover_rows.size else tel.velocity
+        rows, normal, distance, changed = _guarded_commands(
+            command,
+            stop_at,
+            cover_rows,
+            controlled,
+            self.phase,
+            (tel.flight != LANDED) & tel.link_ok,
+            tel.altitude,
+            self.altitude,
+            self.caught_up,
+            ALTITUDE_GAP_M + 1.0,
+            tel.velocity,
+            predicted,
             self.keep_radius,
-            np.full(cover_rows.size, dt),
-            self.accel[cover_rows],
-            self.max_speed[cover_rows],
-            obstacles=at,
-            near=near,
-            obstacle_velocity=moving,
-            obstacle_extra=extra,
-            drift=velocity[cover_rows] - self._predicted_velocity(cover_rows),
-            walls=self._walls_of(walls, cover_rows),
+            dt,
+            self.accel,
+            self.max_speed,
+            self._braking,
+            usv.position,
+            usv.velocity,
+            self.swing,
+            dense,
+            fence.a if dense else _NO_POINTS,
+            fence.b if dense else _NO_POINTS,
+            FENCE_INSET_M,
+            *given,
         )
-        changed = np.any(np.abs(held - wanted) > 1e-12, axis=1)
-        if not changed.any():
-            return
-        self.separation_limited += int(changed.sum())
-        command[cover_rows] = held
+        self.separation_limited += changed
+        return (rows, normal, distance) if fence is not None else None
 
     def _step_down(self, positions: NDArray[np.float64], altitude: NDArray[np.float64], up: NDArray[np.bool_]) -> None:
         """UAVs in transit layers move down a layer (CLIMBED_M) where it is free, down to the first:

@@ -297,3 +297,18 @@ def test_a_uav_outside_the_altitude_band_is_reported_and_brought_back():
         if k == 10:
             assert record.band_out is not None and record.band_out[2] == pytest.approx(15.0)
     assert kinds == [("altitude_breach", "uav3"), ("altitude_return", "uav3")]
+
+
+def test_a_fence_looked_up_through_its_tree_flies_as_a_dense_one(tmp_path, monkeypatch):
+    """The fleet's two ways to the walls (a fence of many segments through its tree, a small one
+    in the compiled pass) hold the same commands: the whole run the same, a UAV brought back
+    from outside included."""
+    import gcs.fence
+
+    common = ["uavs.0.start=[-60, 60]", "run.duration=10", "disturbance.amplitude=5"]
+    dense, _ = _run(tmp_path, "dense", common)
+    monkeypatch.setattr(gcs.fence, "DENSE_SEGMENTS", 0)  # every fence through its tree
+    tree, _ = _run(tmp_path, "tree", common)
+    assert [e["kind"] for e in dense["events"] if e["kind"].startswith("fence")] == ["fence_breach", "fence_return"]
+    assert tree["events"] == dense["events"] and tree["fence"] == dense["fence"]
+    assert tree["tracking_error_m"] == pytest.approx(dense["tracking_error_m"], abs=1e-9)
