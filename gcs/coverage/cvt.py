@@ -29,11 +29,12 @@ from shapely.geometry.base import BaseGeometry
 
 from gcs.coverage.density import Gaussian
 from gcs.coverage.derivatives import BoundaryVelocity, CentroidDerivatives, centroid_derivatives
-from gcs.coverage.integrals import standard_moments
+from gcs.coverage.integrals import _moments_kernel, standard_moments
 from gcs.coverage.region import polygonal_part
-from gcs.coverage.voronoi import Tessellation, nearest_site, tessellate
+from gcs.coverage.voronoi import ALL_PAIRS_MAX, Tessellation, _small_cells, nearest_site, region_rings, tessellate
 
 _EMPTY = shapely.Polygon()
+_NO_EDGES = np.zeros((0, 2))
 
 
 class CVTResult:
@@ -162,6 +163,36 @@ def _centroids(
 
 
 @numba.njit(cache=True, nogil=True)
+def _small_cvt(sites, ra, rb, mean, sigma, test_own):  # fmt: skip
+    """cvt's arithmetic for a few distinct ``sites`` in a region of rings ``ra`` -> ``rb``, one
+    compiled pass: the clipped cells (``gcs.coverage.voronoi``), their standard moments (each
+    Voronoi edge once, then the region's pieces; ``gcs.coverage.integrals``), the centroids
+    (``_centroids``) and whether each raw centroid is in the region (even-odd over the rings, as
+    the tessellation's own test). Returns the Tessellation's arrays, then _centroids' five, then
+    that. At the paper's n = 8 the numpy glue between these steps was a third of the step."""
+    edge_a, edge_b, owner, va, vb, v_left, v_right, pieces = _small_cells(sites, ra, rb)
+    shared = pieces + va.shape[0]
+    a, b = np.empty((shared, 2)), np.empty((shared, 2))
+    right = np.full(shared, -1, np.int64)
+    for e in range(shared):
+        for axis in range(2):  # standard coordinates u = (x - mean) / sigma
+            a[e, axis] = (edge_a[e, axis] - mean[axis]) / sigma[axis]
+            b[e, axis] = (edge_b[e, axis] - mean[axis]) / sigma[axis]
+        if e >= pieces:
+            right[e] = v_right[e - pieces]
+    mass, first, second = _moments_kernel(a, b, owner[:shared].copy(), right, sites.shape[0])
+    m, raw, about, has_mass, own = _centroids(mass, first, second, mean, sigma, sites, test_own)
+    inside = np.zeros(raw.shape[0], np.bool_)
+    for i in range(raw.shape[0]):
+        x, y = raw[i, 0], raw[i, 1]
+        for k in range(ra.shape[0]):
+            spans = (ra[k, 1] > y) != (rb[k, 1] > y)
+            if spans and x < ra[k, 0] + (y - ra[k, 1]) * (rb[k, 0] - ra[k, 0]) / (rb[k, 1] - ra[k, 1]):
+                inside[i] = not inside[i]
+    return edge_a, edge_b, owner, va, vb, v_left, v_right, pieces, m, raw, about, has_mass, own, inside
+
+
+@numba.njit(cache=True, nogil=True)
 def _any_coincident(pts: NDArray[np.float64]) -> bool:
     """Whether two of the points are at exactly the same place (all pairs: for a few dozen points)."""
     for i in range(pts.shape[0]):
@@ -277,27 +308,39 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
     distinct = None if first is None else np.flatnonzero(first == np.arange(n))
     sites = pts if distinct is None else pts[distinct]
     d = sites.shape[0]
-    tess = tessellate(sites, region)
-    # Each Voronoi edge once, for the cells on both its sides; then the region's own pieces.
-    shared = tess.region_pieces + tess.voronoi_a.shape[0]
-    right = np.concatenate([np.full(tess.region_pieces, -1), tess.voronoi_right])
-    moments = standard_moments(
-        density.standardize(tess.edge_a[:shared]),
-        density.standardize(tess.edge_b[:shared]),
-        tess.edge_owner[:shared],
-        d,
-        right,
-    )
-
-    m, raw, second, has_mass, own = _centroids(
-        moments.mass,
-        moments.first,
-        moments.second,
-        density.mean_array,
-        density.sigma_array,
-        sites,
-        d <= PAIRWISE_NEAREST_MAX,
-    )
+    ra, rb = region_rings(region) if d <= ALL_PAIRS_MAX else (_NO_EDGES, _NO_EDGES)
+    if ra.shape[0]:  # a small fleet: cells, moments, centroids and who is in the region, one compiled pass
+        *cells, m, raw, second, has_mass, own, in_region = _small_cvt(
+            np.ascontiguousarray(sites, dtype=np.float64),
+            np.ascontiguousarray(ra),
+            np.ascontiguousarray(rb),
+            density.mean_array,
+            density.sigma_array,
+            d <= PAIRWISE_NEAREST_MAX,
+        )
+        tess = Tessellation(sites, *cells)
+    else:
+        tess = tessellate(sites, region)
+        # Each Voronoi edge once, for the cells on both its sides; then the region's own pieces.
+        shared = tess.region_pieces + tess.voronoi_a.shape[0]
+        right = np.concatenate([np.full(tess.region_pieces, -1), tess.voronoi_right])
+        moments = standard_moments(
+            density.standardize(tess.edge_a[:shared]),
+            density.standardize(tess.edge_b[:shared]),
+            tess.edge_owner[:shared],
+            d,
+            right,
+        )
+        m, raw, second, has_mass, own = _centroids(
+            moments.mass,
+            moments.first,
+            moments.second,
+            density.mean_array,
+            density.sigma_array,
+            sites,
+            d <= PAIRWISE_NEAREST_MAX,
+        )
+        in_region = None
     centroid = raw.copy()
     empty_cell = ~has_mass
     if empty_cell.any():
@@ -306,7 +349,8 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
             nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), region)
         centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
     # A centroid lies in its own cell when it is in the region and its own point is the nearest.
-    in_region = shapely.contains_xy(region, centroid[:, 0], centroid[:, 1])
+    if in_region is None:
+        in_region = shapely.contains_xy(region, centroid[:, 0], centroid[:, 1])
     if d > PAIRWISE_NEAREST_MAX:
         own = nearest_site(sites, raw) == np.arange(d)  # (a cell without mass is never projected)
     projected = has_mass & ~(in_region & own)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 import shapely
@@ -187,3 +189,32 @@ def test_a_sliver_left_by_a_repair_does_not_break_the_cells():
         result = cvt(pts, area_of, Gaussian((200, 200), (60, 40)))
         assert shapely.area(result.cells).sum() == pytest.approx(11588.5, rel=1e-9)
         assert segment_areas(result).sum() == pytest.approx(11588.5, rel=1e-9)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    region=polygons.filter(lambda g: g.geom_type in ("Polygon", "MultiPolygon") and g.area > 100),
+    n=st.integers(1, 24),
+    seed=st.integers(0, 2**16),
+)
+def test_the_small_fleets_one_pass_is_the_steps_it_fuses(region, n, seed):
+    """cvt's compiled pass for a few points (cells, moments, centroids, the region test) gives
+    what its steps give one by one (the tessellation, standard_moments, GEOS's contains), points
+    outside the region and coincident ones included."""
+    module = importlib.import_module("gcs.coverage.cvt")  # the package's ``cvt`` is the function
+
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-20, 420, (n, 2))
+    if n > 2:
+        pts[1] = pts[0]
+    density = Gaussian((200, 200), (60, 40))
+    fused = cvt(pts, region, density)
+    saved = module.ALL_PAIRS_MAX
+    module.ALL_PAIRS_MAX = 0  # every fleet through the separate steps
+    try:
+        steps = cvt(pts, region, density)
+    finally:
+        module.ALL_PAIRS_MAX = saved
+    for name in ("mass", "centroid", "raw_centroid", "second_moment", "projected"):
+        np.testing.assert_array_equal(getattr(fused, name), getattr(steps, name), err_msg=name)
+    np.testing.assert_array_equal(fused.tessellation.edge_a, steps.tessellation.edge_a)
