@@ -539,8 +539,7 @@ class FleetManager:
                 fenced = walled[controlled]
                 if told is not None and fenced.any():  # FATII freezes its adaptation along the wall
                     told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
-            for row, uav in zip(controlled, ids, strict=True):
-                vehicles[uav].send_velocity(command[row])
+            self.backend.send_velocities(ids, command[controlled])
         for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
             vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 

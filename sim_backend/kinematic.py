@@ -98,6 +98,14 @@ class KinematicFleet:
         if self.plant.law[i] == _VELOCITY:
             self.plant.command_velocity(i, velocity, self.t)
 
+    def send_many(self, rows: NDArray[np.intp], velocity: NDArray[np.float64]) -> None:
+        """``send`` for several rows at once (their velocities, m x 3)."""
+        flying = self.plant.law[rows] == _VELOCITY
+        if flying.all():
+            self.plant.command_velocities(rows, velocity, self.t)
+        else:
+            self.plant.command_velocities(rows[flying], velocity[flying], self.t)
+
     def hold(self, i: int) -> None:
         if self.plant.law[i] == _VELOCITY:
             self.plant.command_velocity(i, _STOP, self.t)

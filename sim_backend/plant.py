@@ -149,6 +149,7 @@ class VehiclePlant:
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
         self._just_landed = np.zeros(n, dtype=bool)  # scratch: who touched down in this step
+        self._delay = np.array([loop.delay for loop in self._loops], dtype=np.float64)
         self.surface_velocity = np.zeros((n, 2))  # what a row standing on a moving deck moves with
         self._tracking = np.zeros(n, dtype=bool)  # the hold reference follows a moving target
         self._track_p = np.zeros(n, dtype=complex)
@@ -183,6 +184,15 @@ class VehiclePlant:
         sp = self._queue_sp[i, slot]
         sp[0], sp[1], sp[2] = velocity_enu[0], velocity_enu[1], vz
         self._queue_len[i] = queued + 1
+
+    def command_velocities(self, rows: NDArray[np.intp], velocity_enu: NDArray[np.float64], now: float) -> None:
+        """``command_velocity`` for several rows at once (their setpoints, m x 3), compiled."""
+        if rows.size and (self._queue_len[rows] >= self._queue_due.shape[1]).any():
+            self._grow_queue()  # each row gets at most one more: room for all of them first
+        _push_setpoints(
+            rows, np.ascontiguousarray(velocity_enu, dtype=np.float64), now, self._delay, self.setpoint,
+            self._queue_due, self._queue_sp, self._queue_head, self._queue_len,
+        )  # fmt: skip
 
     def _grow_queue(self) -> None:
         """Twice the rings' room, each ring laid out from slot 0."""
@@ -392,6 +402,22 @@ def _ideal_rows(
             touched_down[i] = landed[i] = just_landed[i] = True
             anyone = True
     return anyone
+
+
+@numba.njit(cache=True, nogil=True)
+def _push_setpoints(rows, velocity, now, delay, setpoint, due, queued, head, length):  # fmt: skip
+    """VehiclePlant.command_velocity for each of ``rows``: at once where the row has no delay and
+    nothing queued, else at the end of its ring, due ``delay`` after ``now`` (rings have room)."""
+    size = due.shape[1]
+    for r in range(rows.shape[0]):
+        i = rows[r]
+        if delay[i] <= 0.0 and length[i] == 0:
+            setpoint[i, 0], setpoint[i, 1], setpoint[i, 2] = velocity[r, 0], velocity[r, 1], velocity[r, 2]
+            continue
+        slot = (head[i] + length[i]) % size
+        due[i, slot] = now + delay[i]
+        queued[i, slot, 0], queued[i, slot, 1], queued[i, slot, 2] = velocity[r, 0], velocity[r, 1], velocity[r, 2]
+        length[i] += 1
 
 
 @numba.njit(cache=True, nogil=True)

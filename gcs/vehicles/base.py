@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -126,6 +126,12 @@ class Backend(ABC):
     def telemetry(self) -> FleetTelemetry:
         """Every vehicle's latest report, in fleet-file order."""
         return FleetTelemetry.of([vehicle.telemetry() for vehicle in self.vehicles.values()])
+
+    def send_velocities(self, uavs: Sequence[str], velocities: NDArray[np.float64]) -> None:
+        """``send_velocity`` to each of ``uavs`` with its row of ``velocities`` (m, 2): the whole
+        tick's setpoints in one call (a backend that can take them at once does)."""
+        for uav, velocity in zip(uavs, velocities, strict=True):
+            self.vehicles[uav].send_velocity(velocity)
 
     @abstractmethod
     def usv(self) -> UsvTelemetry:

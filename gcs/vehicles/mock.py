@@ -7,7 +7,7 @@ interface. Time is simulated, so ``advance_to`` integrates instead of waiting.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,6 +111,7 @@ class MockBackend(Backend):
             pads=config.usv.pads,
         )
         self.vehicles = {uav.id: MockVehicle(self._fleet, i, uav.id) for i, uav in enumerate(config.uavs)}
+        self._row = {uav.id: i for i, uav in enumerate(config.uavs)}
 
     def telemetry(self) -> FleetTelemetry:
         f = self._fleet
@@ -123,6 +124,16 @@ class MockBackend(Backend):
             battery=f.soc.copy(),
             link_ok=np.ones(n, dtype=bool),
         )
+
+    def send_velocities(self, uavs: Sequence[str], velocities: NDArray[np.float64]) -> None:
+        """As each vehicle's send_velocity (its altitude held the same way), for all at once."""
+        f = self._fleet
+        rows = np.array([self._row[uav] for uav in uavs], dtype=np.intp)
+        gap = f.plant.target_altitude[rows] - f.altitude[rows]
+        climb = np.where(
+            np.abs(gap) > ALTITUDE_DEADBAND_M, np.clip(ALTITUDE_GAIN * gap, -MAX_HOLD_CLIMB, MAX_HOLD_CLIMB), 0.0
+        )
+        f.send_many(rows, np.column_stack([velocities[:, 0], velocities[:, 1], climb]))
 
     def usv(self) -> UsvTelemetry:
         return UsvTelemetry(self._usv.position(self._fleet.t), self._usv.velocity.copy())

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim_backend.disturbance import RotatingWind
-from sim_backend.plant import Law, VehiclePlant
+from sim_backend.plant import QUEUE_START, Law, VehiclePlant
 from sim_backend.profiles import ARDUCOPTER, IDEAL, PX4
 
 CALM = RotatingWind(0.0, 0.0)
@@ -146,3 +146,36 @@ def test_a_mixed_fleet_steps_each_vehicle_by_its_own_profile():
     run(plant, 0.5)
     vy = plant.velocity[:, 1]
     assert vy[0] == 4.0 and 0.0 < vy[1] < vy[2] < 4.0  # ideal at once, PX4 quicker than ArduCopter
+
+
+def test_setpoints_sent_at_once_are_those_sent_one_by_one():
+    """The whole tick's setpoints in one call (MockBackend.send_velocities) fly the fleet as each
+    vehicle's send_velocity does: delayed profiles' rings (grown past their first size), ideal
+    ones at once, a UAV off its altitude climbing back, one not flying left alone."""
+    from pathlib import Path
+
+    from gcs.config import load_fleet
+    from gcs.vehicles.mock import MockBackend
+
+    root = Path(__file__).resolve().parents[2]
+    config = load_fleet(root / "fleet.yaml", ["uavs.1.vehicle=arducopter", "uavs.4.vehicle=px4"])
+    one, many = MockBackend(config), MockBackend(config)
+    ids = list(one.vehicles)
+    rng = np.random.default_rng(3)
+    for backend in (one, many):
+        backend.vehicles[ids[2]].hold_altitude(35.0)
+        backend.vehicles[ids[6]].land()
+    for k in range(40):  # more setpoints in flight than a ring's first size
+        velocity = rng.normal(0.0, 5.0, (len(ids), 2))
+        for uav, v in zip(ids, velocity, strict=True):
+            one.vehicles[uav].send_velocity(v)
+        many.send_velocities(ids, velocity)
+        for backend in (one, many):
+            if k % 10 == 9:  # ten setpoints sent in one instant, on top of those still in flight
+                backend.advance_to(0.01 * (k + 1))
+    a, b = one.telemetry(), many.telemetry()
+    np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_array_equal(a.altitude, b.altitude)
+    np.testing.assert_array_equal(a.velocity, b.velocity)
+    assert a.altitude[2] > config.uav_altitude(2) + 0.5 and a.flight[6] != a.flight[0]
+    assert one._fleet.plant._queue_due.shape[1] > QUEUE_START
