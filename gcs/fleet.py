@@ -161,6 +161,7 @@ def _guarded_commands(
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 _NO_POINTS = np.zeros((0, 2))
 _NO_WALLS = (_NO_ROWS, _NO_POINTS, np.zeros(0))
+_HOMING = frozenset((RETURNING, WAITING))
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
 # Stopping points are held this far inside the fence: what a tick misses of a drift that changes
 # within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
@@ -278,6 +279,9 @@ class FleetManager:
         self._breaching: set[tuple[int, int]] = set()  # pairs closer than the separation now
         self.fence = fence
         self._outside = np.zeros(n, dtype=bool)  # outside the fence's polygon now (said once)
+        self._transit_held = False  # some UAV holds a transit layer (transit is not all NaN)
+        self._nobody = np.zeros(n, dtype=bool)  # read-only: a mask of nobody, shared
+        self._nobody.setflags(write=False)
         self._out_of_band = np.zeros(n, dtype=bool)  # outside its altitude band now (said once)
 
     def _set_phase(self, row: int, phase: int, t: float) -> None:
@@ -314,12 +318,15 @@ class FleetManager:
             self._repaired = repaired
 
         # What the vehicles report moves the mission on.
-        any_landing = bool((self.phase == LANDING).any())  # most ticks: none, and nothing to check
+        # Which phases anyone is in: most ticks nobody lands, launches or heads home, and the
+        # checks of those phases are skipped (each is a few numpy calls).
+        present = set(self.phase.tolist())
+        any_landing = LANDING in present
         for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)) if any_landing else ():
             self._set_phase(row, CHARGING, t)
             self.controller.release(self.ids[row])
             events.append(Event(t, self.ids[row], "landed"))
-        for row in np.flatnonzero((self.phase == LAUNCHING) & flying):
+        for row in np.flatnonzero((self.phase == LAUNCHING) & flying) if LAUNCHING in present else ():
             self._set_phase(row, COVERING, t)
             events.append(Event(t, self.ids[row], "rejoin"))
         timeout = self.config.transit.landing_timeout_s
@@ -341,15 +348,17 @@ class FleetManager:
             self.controller.release(uav)
             self._set_phase(row, READY if self.phase[row] == COVERING else CHARGING, t)
             events.append(Event(t, uav, "grounded", f"on the ground while {was}; out of the tessellation"))
-        gap = positions - usv
-        offset = np.hypot(gap[:, 0], gap[:, 1])
-        near_usv = offset < self.config.transit.land_radius
-        if any_landing or self.swing.any():
-            landing_rows = self.phase == LANDING
-            self.swing = np.where(landing_rows, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
-        if self.caught_up.any():
-            for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
-                self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
+        swinging, caught_up = any_landing or bool(self.swing.any()), bool(self.caught_up.any())
+        if swinging or caught_up:
+            gap = positions - usv
+            offset = np.hypot(gap[:, 0], gap[:, 1])
+            if swinging:
+                landing_rows = self.phase == LANDING
+                self.swing = np.where(landing_rows, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
+            if caught_up:
+                near_usv = offset < self.config.transit.land_radius
+                for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
+                    self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
 
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
@@ -386,7 +395,7 @@ class FleetManager:
         # altitudes, or ready on the deck) and are cleared again on a later tick.
         keep = self.separation_radius > 0.0
         up = (tel.flight != LANDED) & link_ok
-        landing_now = bool(((self.phase == LANDING) & link_ok).any())
+        landing_now = LANDING in set(self.phase.tolist()) and bool(((self.phase == LANDING) & link_ok).any())
         cleared = decisions.land
         if cleared and keep:
             # The lowest of those holding or on their way goes first: none descends through another.
@@ -410,9 +419,11 @@ class FleetManager:
             landing_now = True
         # A layer is held on the way home and while waiting: one landing leaves it (and the boat's
         # column rules keep those above it clear of it on its way down).
-        self.transit[~in_phases(self.phase, RETURNING, WAITING)] = np.nan
-        if keep and np.isfinite(self.transit).any():
-            self._step_down(positions, tel.altitude, up)
+        if self._transit_held:  # (most ticks nobody holds one)
+            self.transit[~in_phases(self.phase, RETURNING, WAITING)] = np.nan
+            self._transit_held = bool(np.isfinite(self.transit).any())
+            if keep and self._transit_held:
+                self._step_down(positions, tel.altitude, up)
         for uav in decisions.leave:
             row = self.row[uav]
             self._set_phase(row, RETURNING, t)
@@ -424,6 +435,7 @@ class FleetManager:
                 layer = transit_layer(row, self.altitude, self.transit[np.isfinite(self.transit)], ceiling)
                 if layer != self.altitude[row]:
                     self.transit[row] = layer
+                    self._transit_held = True
                     vehicles[uav].hold_altitude(layer)
                     why = f"{why}; home at {layer:.0f} m" if why else f"home at {layer:.0f} m"
             events.append(Event(t, uav, "leave", why))
@@ -454,9 +466,16 @@ class FleetManager:
             up[row] = True  # in the way of the next, from now
 
         covering = flying & (self.phase == COVERING)
-        returning = flying & ((self.phase == RETURNING) | (self.phase == WAITING))
-        landing = link_ok & (self.phase == LANDING) & (tel.flight == int(Flight.LANDING))
         n = len(self.ids)
+        present = set(self.phase.tolist())
+        returning = (
+            flying & ((self.phase == RETURNING) | (self.phase == WAITING)) if present & _HOMING else self._nobody
+        )
+        landing = (
+            link_ok & (self.phase == LANDING) & (tel.flight == int(Flight.LANDING))
+            if LANDING in present
+            else self._nobody
+        )
         target = np.full((n, 2), np.nan)
         mass = np.zeros(n)
         cell_a = cell_b = np.zeros((0, 2))
@@ -475,8 +494,9 @@ class FleetManager:
                 cell_a, cell_b, cell_owner = tess.edge_a, tess.edge_b, cover_rows[tess.edge_owner]
             cost = result.locational_cost()
         to_usv = returning | landing
-        feedforward = np.zeros((n, 2))
+        feedforward = None
         if to_usv.any():
+            feedforward = np.zeros((n, 2))
             before = self.waypoint[to_usv].copy()
             # Climbing to its transit layer: it holds where it left until it is a layer up, if
             # another UAV of the layer it leaves is near (within what it flies in RISING_CLEAR_S).
@@ -514,7 +534,7 @@ class FleetManager:
                 c_dot,
                 mass[controlled],
                 self.max_speed[controlled],
-                feedforward=feedforward[controlled],
+                feedforward=feedforward[controlled] if feedforward is not None else np.zeros((controlled.size, 2)),
                 centroid_motion=motion,
                 position=positions[controlled],
                 covering=covering[controlled],
@@ -534,16 +554,18 @@ class FleetManager:
                 transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
                 self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
                 told = getattr(self.controller, "limited", None)
-                walled = np.zeros(n, dtype=bool)
-                walled[walls[0]] = True
-                fenced = walled[controlled]
-                if told is not None and fenced.any():  # FATII freezes its adaptation along the wall
-                    told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
+                if told is not None and walls[0].size:  # FATII freezes its adaptation along the wall
+                    walled = np.zeros(n, dtype=bool)
+                    walled[walls[0]] = True
+                    fenced = walled[controlled]
+                    if fenced.any():
+                        told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             self.backend.send_velocities(ids, command[controlled])
-        for row in np.flatnonzero(landing):  # where the pad is, for the hand-over to the autopilot
+        for row in np.flatnonzero(landing) if landing is not self._nobody else ():  # the pad, for the hand-over
             vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 
-        self._sent[:, 1:] = self._sent[:, :-1].copy()  # newest first: one shift, in place
+        if self._sent.shape[1] > 1:  # newest first: one shift, in place (an ideal vehicle keeps one)
+            self._sent[:, 1:] = self._sent[:, :-1].copy()
         self._sent[:, 0] = command
         airborne = (tel.flight != LANDED) & tel.link_ok  # a UAV not heard is not counted in the air
         if self.separation_radius > 0.0:
@@ -778,8 +800,10 @@ class FleetManager:
         walls: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]],
     ) -> None:
         """Hold the commands of ``rows`` so that each stops inside the fence (no buffered cells)."""
+        if rows.size == 0:
+            return
         own = self._walls_of(walls, rows)
-        if rows.size == 0 or own is None or own[0].size == 0:
+        if own is None or own[0].size == 0:
             return
         command[rows] = limit_to_buffered_cells(
             command[rows],
