@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 import scipy.sparse as sp
-import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
@@ -26,6 +25,7 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
+from gcs.coverage.voronoi import points_inside
 from gcs.fence import FenceShape, _dense_walls, fence_outside, fence_walls, outside_band
 from gcs.regions import Fence
 from gcs.separation import _held_in_cells, close_pairs, limit_to_buffered_cells
@@ -587,7 +587,7 @@ class FleetManager:
             command=command,
             soc=tel.battery,
             mass=np.where(covering, mass, np.nan),
-            inside=shapely.contains_xy(region, positions[:, 0], positions[:, 1]),
+            inside=points_inside(positions, region),
             region=region,
             cell_a=cell_a,
             cell_b=cell_b,

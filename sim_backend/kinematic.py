@@ -93,18 +93,12 @@ class KinematicFleet:
         self.position = self.plant.position[:, :2]  # a view: the plant's positions are the mock's
         self.phase = _PHASE[self.plant.law]
 
-    def send(self, i: int, velocity: NDArray[np.float64]) -> None:
-        """A velocity command for a flying UAV (taken at the current time; profiles delay it)."""
-        if self.plant.law[i] == _VELOCITY:
-            self.plant.command_velocity(i, velocity, self.t)
-
-    def send_many(self, rows: NDArray[np.intp], velocity: NDArray[np.float64]) -> None:
-        """``send`` for several rows at once (their velocities, m x 3)."""
-        flying = self.plant.law[rows] == _VELOCITY
-        if flying.all():
-            self.plant.command_velocities(rows, velocity, self.t)
-        else:
-            self.plant.command_velocities(rows[flying], velocity[flying], self.t)
+    def send_many(
+        self, rows: NDArray[np.intp], velocity: NDArray[np.float64], hold: tuple[float, float, float]
+    ) -> None:
+        """Horizontal velocity commands (m x 2) for the flying ones of ``rows``, each holding its
+        altitude (``VehiclePlant.command_velocities``: gain, top climb, deadband)."""
+        self.plant.command_velocities(rows, velocity, self.t, hold)
 
     def hold(self, i: int) -> None:
         if self.plant.law[i] == _VELOCITY:
@@ -140,19 +134,10 @@ class KinematicFleet:
             return
         before = plant.position[:, :2].copy()
         # Landing on or taking off from the boat: held over its pad as it moves.
-        over_pad = self.aboard & ((law == Law.CLIMB) | (law == Law.DESCEND))
-        if over_pad.any():
-            rows = np.flatnonzero(over_pad)
-            plant.track(
-                rows, np.tile(self.usv.position(self.t), (rows.size, 1)), np.tile(self.usv.velocity, (rows.size, 1))
-            )
-        plant.surface_velocity[:] = np.where(self.aboard[:, None], self.usv.velocity, 0.0)  # the deck
+        plant.onto_deck(self.aboard, self.usv.position(self.t), self.usv.velocity)
         plant.advance(self.t, dt, self.t, self.substeps)
         # Landed aboard: it rides on the boat; the rest sit, or land, where they are.
-        riding = self.aboard & plant.on_ground & (plant.law == _GROUND)
-        if riding.any():
-            rows = np.flatnonzero(riding)
-            plant.carry(rows, np.tile(self.usv.position(t_end), (rows.size, 1)) - plant.position[rows, :2])
+        plant.ride_deck(self.aboard, self.usv.position(t_end))
         done = (law == Law.CLIMB) & (plant.position[:, 2] >= plant.target_altitude - 1e-9)
         for i in np.flatnonzero(done):
             plant.set_law(int(i), Law.VELOCITY)

@@ -185,14 +185,20 @@ class VehiclePlant:
         sp[0], sp[1], sp[2] = velocity_enu[0], velocity_enu[1], vz
         self._queue_len[i] = queued + 1
 
-    def command_velocities(self, rows: NDArray[np.intp], velocity_enu: NDArray[np.float64], now: float) -> None:
-        """``command_velocity`` for several rows at once (their setpoints, m x 3), compiled."""
-        if rows.size and (self._queue_len[rows] >= self._queue_due.shape[1]).any():
-            self._grow_queue()  # each row gets at most one more: room for all of them first
-        _push_setpoints(
-            rows, np.ascontiguousarray(velocity_enu, dtype=np.float64), now, self._delay, self.setpoint,
-            self._queue_due, self._queue_sp, self._queue_head, self._queue_len,
-        )  # fmt: skip
+    def command_velocities(
+        self, rows: NDArray[np.intp], velocity: NDArray[np.float64], now: float, hold: tuple[float, float, float]
+    ) -> None:
+        """``command_velocity`` for each of ``rows`` that flies on velocity setpoints (VELOCITY),
+        with its horizontal ``velocity`` (m x 2) and the climb back to its target altitude that
+        GUIDED and OFFBOARD hold: ``hold`` = (gain 1/s, top climb m/s, deadband m; within it, none).
+        One compiled pass for the tick's setpoints."""
+        velocity = np.ascontiguousarray(velocity, dtype=np.float64)
+        arrays = self.law, self.position, self.target_altitude, self._delay, self.setpoint
+        while not _push_setpoints(rows, velocity, now, *hold, *arrays, *self._rings()):
+            self._grow_queue()  # a ring was full: twice the room, and again
+
+    def _rings(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        return self._queue_due, self._queue_sp, self._queue_head, self._queue_len
 
     def _grow_queue(self) -> None:
         """Twice the rings' room, each ring laid out from slot 0."""
@@ -223,12 +229,21 @@ class VehiclePlant:
         if law not in (Law.HOLD, Law.CLIMB, Law.DESCEND):
             self._tracking[i] = False
 
-    def track(self, rows: NDArray[np.intp], position: NDArray[np.float64], velocity: NDArray[np.float64]) -> None:
-        """Hold these rows over a moving target (a precision landing onto the boat's pad)."""
-        position, velocity = np.asarray(position, dtype=float), np.asarray(velocity, dtype=float)
-        self._tracking[rows] = True
-        self._track_p[rows] = position[..., 0] + 1j * position[..., 1]
-        self._track_v[rows] = velocity[..., 0] + 1j * velocity[..., 1]
+    def onto_deck(
+        self, aboard: NDArray[np.bool_], deck: NDArray[np.float64], deck_velocity: NDArray[np.float64]
+    ) -> None:
+        """Before a step, for rows ``aboard`` a moving deck (the boat's, at ``deck`` now): those
+        taking off from it or landing on it (CLIMB, DESCEND) held over it (``track``), and every
+        row aboard standing on it (``surface_velocity``), the others on still ground. Compiled:
+        as numpy, a dozen calls every tick a UAV is on the boat."""
+        _onto_deck(
+            aboard, self.law, deck, deck_velocity, self._tracking, self._track_p, self._track_v, self.surface_velocity
+        )
+
+    def ride_deck(self, aboard: NDArray[np.bool_], deck: NDArray[np.float64]) -> None:
+        """After a step: rows ``aboard`` that are down (GROUND, on the ground) moved to the deck's
+        point ``deck`` (``carry``: their autopilots see it)."""
+        _ride_deck(aboard, self.law, self.on_ground, deck, self.position, self._state)
 
     def carry(self, rows: NDArray[np.intp], displacement: NDArray[np.float64]) -> None:
         """Move rows standing on something that moves (the boat's deck); their autopilots see it.
@@ -405,19 +420,57 @@ def _ideal_rows(
 
 
 @numba.njit(cache=True, nogil=True)
-def _push_setpoints(rows, velocity, now, delay, setpoint, due, queued, head, length):  # fmt: skip
-    """VehiclePlant.command_velocity for each of ``rows``: at once where the row has no delay and
-    nothing queued, else at the end of its ring, due ``delay`` after ``now`` (rings have room)."""
+def _push_setpoints(
+    rows, velocity, now, gain, top_climb, deadband, law, position, target_altitude, delay, setpoint, due, queued,
+    head, length,
+):  # fmt: skip
+    """VehiclePlant.command_velocities: for each of ``rows`` on VELOCITY, its setpoint at once
+    where it has no delay and nothing queued, else at the end of its ring, due ``delay`` after
+    ``now``. False, and nothing sent, if a ring it needs is full."""
     size = due.shape[1]
     for r in range(rows.shape[0]):
         i = rows[r]
+        if law[i] == _VELOCITY and (delay[i] > 0.0 or length[i] > 0) and length[i] >= size:
+            return False
+    for r in range(rows.shape[0]):
+        i = rows[r]
+        if law[i] != _VELOCITY:
+            continue
+        gap = target_altitude[i] - position[i, 2]
+        climb = min(top_climb, max(-top_climb, gain * gap)) if abs(gap) > deadband else 0.0
         if delay[i] <= 0.0 and length[i] == 0:
-            setpoint[i, 0], setpoint[i, 1], setpoint[i, 2] = velocity[r, 0], velocity[r, 1], velocity[r, 2]
+            setpoint[i, 0], setpoint[i, 1], setpoint[i, 2] = velocity[r, 0], velocity[r, 1], climb
             continue
         slot = (head[i] + length[i]) % size
         due[i, slot] = now + delay[i]
-        queued[i, slot, 0], queued[i, slot, 1], queued[i, slot, 2] = velocity[r, 0], velocity[r, 1], velocity[r, 2]
+        queued[i, slot, 0], queued[i, slot, 1], queued[i, slot, 2] = velocity[r, 0], velocity[r, 1], climb
         length[i] += 1
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _onto_deck(aboard, law, deck, deck_velocity, tracking, track_p, track_v, surface_velocity):  # fmt: skip
+    """VehiclePlant.onto_deck's arithmetic (track for those rising from or coming down onto it)."""
+    for i in range(law.shape[0]):
+        if not aboard[i]:
+            surface_velocity[i, 0] = surface_velocity[i, 1] = 0.0
+            continue
+        surface_velocity[i, 0], surface_velocity[i, 1] = deck_velocity[0], deck_velocity[1]
+        if law[i] == _CLIMB or law[i] == _DESCEND:
+            tracking[i] = True
+            track_p[i] = complex(deck[0], deck[1])
+            track_v[i] = complex(deck_velocity[0], deck_velocity[1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _ride_deck(aboard, law, on_ground, deck, position, state):  # fmt: skip
+    """VehiclePlant.ride_deck's arithmetic (carry by the gap to the deck's point)."""
+    for i in range(law.shape[0]):
+        if aboard[i] and on_ground[i] and law[i] == _GROUND:
+            dx, dy = deck[0] - position[i, 0], deck[1] - position[i, 1]
+            position[i, 0] += dx
+            position[i, 1] += dy
+            state[i, _P_OWN] += complex(dx, dy)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -31,7 +31,15 @@ from gcs.coverage.density import Gaussian
 from gcs.coverage.derivatives import BoundaryVelocity, CentroidDerivatives, centroid_derivatives
 from gcs.coverage.integrals import _moments_kernel, standard_moments
 from gcs.coverage.region import polygonal_part
-from gcs.coverage.voronoi import ALL_PAIRS_MAX, Tessellation, _small_cells, nearest_site, region_rings, tessellate
+from gcs.coverage.voronoi import (
+    ALL_PAIRS_MAX,
+    Tessellation,
+    _small_cells,
+    inside_rings,
+    nearest_site,
+    region_rings,
+    tessellate,
+)
 
 _EMPTY = shapely.Polygon()
 _NO_EDGES = np.zeros((0, 2))
@@ -182,13 +190,7 @@ def _small_cvt(sites, ra, rb, mean, sigma, test_own):  # fmt: skip
             right[e] = v_right[e - pieces]
     mass, first, second = _moments_kernel(a, b, owner[:shared].copy(), right, sites.shape[0])
     m, raw, about, has_mass, own = _centroids(mass, first, second, mean, sigma, sites, test_own)
-    inside = np.zeros(raw.shape[0], np.bool_)
-    for i in range(raw.shape[0]):
-        x, y = raw[i, 0], raw[i, 1]
-        for k in range(ra.shape[0]):
-            spans = (ra[k, 1] > y) != (rb[k, 1] > y)
-            if spans and x < ra[k, 0] + (y - ra[k, 1]) * (rb[k, 0] - ra[k, 0]) / (rb[k, 1] - ra[k, 1]):
-                inside[i] = not inside[i]
+    inside = inside_rings(raw, ra, rb)
     return edge_a, edge_b, owner, va, vb, v_left, v_right, pieces, m, raw, about, has_mass, own, inside
 
 

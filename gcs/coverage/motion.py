@@ -20,12 +20,18 @@ class TargetHistory:
     """
 
     def __init__(self) -> None:
-        self._last: dict[str, NDArray[np.float64]] = {}
+        self._ids: tuple[str, ...] = ()  # last tick's UAVs under control, and their targets
+        self._targets: NDArray[np.float64] = np.zeros((0, 2))
 
     def velocity(
         self, ids: Sequence[str], targets: NDArray[np.float64], positions: NDArray[np.float64], dt: float
     ) -> NDArray[np.float64]:
-        previous = np.array([self._last.get(uav, positions[row]) for row, uav in enumerate(ids)]).reshape(-1, 2)
+        now = tuple(ids)
+        if now == self._ids:  # the usual tick: the same UAVs as the last
+            previous = self._targets
+        else:
+            last = dict(zip(self._ids, self._targets, strict=True))
+            previous = np.array([last.get(uav, positions[row]) for row, uav in enumerate(ids)]).reshape(-1, 2)
         c_dot = (targets - previous) / dt if dt > 0 else np.zeros_like(targets)
-        self._last = {uav: targets[row].copy() for row, uav in enumerate(ids)}
+        self._ids, self._targets = now, np.array(targets, dtype=float).reshape(-1, 2)
         return c_dot

@@ -91,6 +91,30 @@ def region_rings(region: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.
     return coords[:-1][same], coords[1:][same]
 
 
+def points_inside(points: NDArray[np.float64], region: BaseGeometry) -> NDArray[np.bool_]:
+    """Whether each point (m, 2) is inside the region: the even-odd rule over its rings' edges
+    (``region_rings``; holes and parts included), compiled, as the tessellation's own test. A
+    point on the boundary may fall either way; GEOS's contains_xy costs more than this whole
+    test on the few points of a tick."""
+    ra, rb = region_rings(region)
+    return inside_rings(
+        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(ra), np.ascontiguousarray(rb)
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def inside_rings(points: NDArray[np.float64], ra: NDArray[np.float64], rb: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """points_inside for rings given as edges ``ra`` -> ``rb``."""
+    inside = np.zeros(points.shape[0], np.bool_)
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        for k in range(ra.shape[0]):
+            spans = (ra[k, 1] > y) != (rb[k, 1] > y)
+            if spans and x < ra[k, 0] + (y - ra[k, 1]) * (rb[k, 0] - ra[k, 0]) / (rb[k, 1] - ra[k, 1]):
+                inside[i] = not inside[i]
+    return inside
+
+
 def _candidate_pairs(
     sites: NDArray[np.float64],
 ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:

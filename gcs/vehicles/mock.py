@@ -31,6 +31,8 @@ PREFLIGHT_STEP_S = 0.02  # the mock's preflight steps (simulated)
 ALTITUDE_GAIN = 1.0  # 1/s: the altitude hold's climb per metre off the UAV's altitude
 MAX_HOLD_CLIMB = 2.0  # m/s, as the MAVLink adapter's hold
 ALTITUDE_DEADBAND_M = 1e-6  # closer than this is at its altitude (a climb ends within 1e-9)
+# Back to its altitude, as GUIDED and OFFBOARD hold it, with every velocity command.
+HOLD = (ALTITUDE_GAIN, MAX_HOLD_CLIMB, ALTITUDE_DEADBAND_M)
 
 
 class MockVehicle(Vehicle):
@@ -49,12 +51,7 @@ class MockVehicle(Vehicle):
         )
 
     def send_velocity(self, velocity: NDArray[np.float64]) -> None:
-        f, i = self._fleet, self._i
-        gap = float(f.plant.target_altitude[i] - f.altitude[i])
-        if abs(gap) > ALTITUDE_DEADBAND_M:  # back to its altitude, as GUIDED and OFFBOARD hold it
-            climb = min(MAX_HOLD_CLIMB, max(-MAX_HOLD_CLIMB, ALTITUDE_GAIN * gap))
-            velocity = np.array([velocity[0], velocity[1], climb])
-        f.send(i, velocity)
+        self._fleet.send_many(np.array([self._i], dtype=np.intp), np.asarray(velocity, dtype=float)[None, :2], HOLD)
 
     def hold_altitude(self, altitude: float) -> None:
         self._fleet.plant.target_altitude[self._i] = altitude
@@ -127,13 +124,7 @@ class MockBackend(Backend):
 
     def send_velocities(self, uavs: Sequence[str], velocities: NDArray[np.float64]) -> None:
         """As each vehicle's send_velocity (its altitude held the same way), for all at once."""
-        f = self._fleet
-        rows = np.array([self._row[uav] for uav in uavs], dtype=np.intp)
-        gap = f.plant.target_altitude[rows] - f.altitude[rows]
-        climb = np.where(
-            np.abs(gap) > ALTITUDE_DEADBAND_M, np.clip(ALTITUDE_GAIN * gap, -MAX_HOLD_CLIMB, MAX_HOLD_CLIMB), 0.0
-        )
-        f.send_many(rows, np.column_stack([velocities[:, 0], velocities[:, 1], climb]))
+        self._fleet.send_many(np.array([self._row[uav] for uav in uavs], dtype=np.intp), velocities, HOLD)
 
     def usv(self) -> UsvTelemetry:
         return UsvTelemetry(self._usv.position(self._fleet.t), self._usv.velocity.copy())
