@@ -396,6 +396,36 @@ class FleetManager:
         keep = self.separation_radius > 0.0
         up = (tel.flight != LANDED) & link_ok
         landing_now = LANDING in set(self.phase.tolist()) and bool(((self.phase == LANDING) & link_ok).any())
+        # Launches go before the next landing: a charged UAV climbs off the deck in a few seconds,
+        # while UAVs waiting to land hold at their altitudes; the other way round, landings one
+        # after another kept a relief on the deck until a UAV held by min_airborne had to leave
+        # (18 s, three landings, in the MAVLink endurance watch). A launch under way (at the pad)
+        # keeps the next landing out of the column (_path_clear), as a landing keeps launches out.
+        for uav in decisions.charged:
+            self._set_phase(self.row[uav], READY, t)
+            events.append(Event(t, uav, "charged"))
+        for uav in decisions.launch:
+            row = self.row[uav]
+            if keep:
+                # Covering UAVs make way once it climbs (it is an obstacle to them); the rest must
+                # be out of its way first: each launch is in the next one's way (from when it is
+                # told to go, before its autopilot says it has left the deck) until it is a layer
+                # up, bound a layer above the next.
+                target = float(self.altitude[row])
+                climbing = (self.phase == LAUNCHING) & link_ok
+                ahead = climbing & (tel.altitude >= ALTITUDE_GAP_M + 1.0) & (self.altitude >= target + ALTITUDE_GAP_M)
+                others = (up | climbing) & (self.phase != COVERING) & ~ahead
+                # Off a moving deck it goes on with the boat's velocity until it has braked: that
+                # much further from where the check sees it (0 for a vehicle that stops at once).
+                boat_speed = float(np.hypot(*usv_state.velocity))
+                carried = boat_speed * boat_speed / (2.0 * self.accel[row]) if np.isfinite(self.accel[row]) else 0.0
+                clear = self._path_clear(row, 0.0, target, positions, tel.altitude, others, carried)
+                if landing_now or not clear:
+                    break
+            vehicles[uav].takeoff(float(self.altitude[row]))
+            self._set_phase(row, LAUNCHING, t)
+            events.append(Event(t, uav, "launch", decisions.why.get(uav, "")))
+            up[row] = True  # in the way of the next, from now
         cleared = decisions.land
         if cleared and keep:
             # The lowest of those holding or on their way goes first: none descends through another.
@@ -439,31 +469,6 @@ class FleetManager:
                     vehicles[uav].hold_altitude(layer)
                     why = f"{why}; home at {layer:.0f} m" if why else f"home at {layer:.0f} m"
             events.append(Event(t, uav, "leave", why))
-        for uav in decisions.charged:
-            self._set_phase(self.row[uav], READY, t)
-            events.append(Event(t, uav, "charged"))
-        for uav in decisions.launch:
-            row = self.row[uav]
-            if keep:
-                # Covering UAVs make way once it climbs (it is an obstacle to them); the rest must
-                # be out of its way first: each launch is in the next one's way (from when it is
-                # told to go, before its autopilot says it has left the deck) until it is a layer
-                # up, bound a layer above the next.
-                target = float(self.altitude[row])
-                climbing = (self.phase == LAUNCHING) & link_ok
-                ahead = climbing & (tel.altitude >= ALTITUDE_GAP_M + 1.0) & (self.altitude >= target + ALTITUDE_GAP_M)
-                others = (up | climbing) & (self.phase != COVERING) & ~ahead
-                # Off a moving deck it goes on with the boat's velocity until it has braked: that
-                # much further from where the check sees it (0 for a vehicle that stops at once).
-                boat_speed = float(np.hypot(*usv_state.velocity))
-                carried = boat_speed * boat_speed / (2.0 * self.accel[row]) if np.isfinite(self.accel[row]) else 0.0
-                clear = self._path_clear(row, 0.0, target, positions, tel.altitude, others, carried)
-                if landing_now or not clear:
-                    break
-            vehicles[uav].takeoff(float(self.altitude[row]))
-            self._set_phase(row, LAUNCHING, t)
-            events.append(Event(t, uav, "launch", decisions.why.get(uav, "")))
-            up[row] = True  # in the way of the next, from now
 
         covering = flying & (self.phase == COVERING)
         n = len(self.ids)
