@@ -39,6 +39,7 @@ from gcs.recording import Recorder, RecordingWriteError
 from gcs.regions import build_fence, build_region
 from gcs.summary import RunMetrics
 from gcs.vehicles.base import Backend, PreflightError
+from gcs.warmup import compile_kernels
 
 # The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose,
 # for the first two minutes; then a sixtieth of the mission so far, up to MAX_FLUSH_S.
@@ -219,6 +220,27 @@ def _signals_to(handler: _Stop) -> Iterator[None]:
             signal.signal(sig, old)
 
 
+def _compile_first(config: FleetConfig, out: TextIO, quiet: bool) -> None:
+    """gcs.warmup: the numeric kernels through their first call on the mock, before a real fleet
+    depends on the loop's timing. A warm-up that fails is said and skipped, never the run's end;
+    one stopped by a signal ends the run before anything is connected (exit 130)."""
+    try:
+        took, interrupted = compile_kernels(config)
+    except Exception as exc:
+        print(
+            f"gcs: warning: the warm-up on the mock failed ({exc}); kernels compile as they are first used",
+            file=sys.stderr,
+        )
+        return
+    if interrupted:  # Ctrl-C or SIGTERM while it ran: no mission, as if it had come a moment later
+        raise KeyboardInterrupt
+    if took > 2.0 and not quiet:
+        print(
+            f"gcs: compiled the numeric kernels in {took:.0f} s (the first run on this machine; later runs load them)",
+            file=out,
+        )
+
+
 def run_fleet(
     config: FleetConfig,
     options: RunOptions,
@@ -226,6 +248,8 @@ def run_fleet(
     on_tick: Callable[[TickRecord], None] | None = None,
 ) -> tuple[dict[str, Any], int]:
     """Fly ``config`` to the end (or to an interrupt); returns the summary and the exit status."""
+    if not options.mock:  # before any link is up: a kernel compiled mid-mission holds the loop
+        _compile_first(config, out, options.quiet)
     duration = options.duration if options.duration is not None else config.run.duration
     dt = 1.0 / config.run.rate_hz
     ticks = max(1, round(duration * config.run.rate_hz))

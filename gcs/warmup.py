@@ -1,0 +1,55 @@
+"""Compile the numeric kernels before a real fleet depends on the loop's timing.
+
+The hot path's compiled passes (numba, ``cache=True``) are compiled on their first call in a
+process, or loaded from numba's cache on disk once a run on this machine has compiled them. A
+first call that compiles holds the loop for seconds: over MAVLink that is setpoints and
+heartbeats not sent, and links timed out for vehicles that are there (seen as ``lost`` events
+in a fresh checkout's first MAVLink run). So a MAVLink run first flies a fraction of a second of
+its own fleet file on the in-process mock (every UAV started near the boat, no recording, no
+output), which takes every kernel of its controller, coverage step, separation and fence through
+its first call before any vehicle is connected.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+
+from gcs.config import FleetConfig
+
+WARM_UP_S = 0.2  # of simulated mission: a few ticks, enough for each kernel's first call
+INTERRUPTED = 130  # run_fleet's status for a run stopped by a signal
+
+
+def mock_copy(config: FleetConfig, duration_s: float = WARM_UP_S) -> FleetConfig:
+    """The same fleet file for the in-process mock: every UAV started in the air on a circle
+    round the boat's start (a fleet file for real vehicles needs no start positions, and SITL's
+    share one), each at twice the separation from the next, for ``duration_s`` of mission."""
+    n = len(config.uavs)
+    radius = max(10.0, 2.0 * config.safety.min_separation_m * n / (2.0 * math.pi))
+    x0, y0 = config.usv.start
+    uavs = [
+        uav.model_copy(
+            update={
+                "start": [
+                    x0 + radius * math.cos(2.0 * math.pi * i / n),
+                    y0 + radius * math.sin(2.0 * math.pi * i / n),
+                ]
+            }
+        )
+        for i, uav in enumerate(config.uavs)
+    ]
+    run = config.run.model_copy(update={"duration": duration_s})
+    return config.model_copy(update={"uavs": uavs, "run": run})
+
+
+def compile_kernels(config: FleetConfig) -> tuple[float, bool]:
+    """Fly ``mock_copy(config)`` once, quietly, unrecorded: the seconds it took (most of them
+    compiling where numba's cache is empty; a fraction of a second where it is full), and whether
+    SIGINT or SIGTERM stopped it (the run it precedes must not start then)."""
+    from gcs.runner import RunOptions, run_fleet  # the runner calls this: imported when used
+
+    started = time.perf_counter()
+    _, status = run_fleet(mock_copy(config), RunOptions(mock=True, quiet=True, record=False), out=io.StringIO())
+    return time.perf_counter() - started, status == INTERRUPTED
