@@ -28,6 +28,8 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
+from gcs.coverage.voronoi import inside_rings
+
 ON_BOUNDARY_M = 1e-6  # a stopping point this close to an edge is on it
 DENSE_SEGMENTS = 2_000  # up to this many boundary segments every UAV looks at all; beyond, a tree
 BUFFER_QUAD_SEGS = 4  # a margin's rounded corners in 4 segments a quarter: walls enough, few of them
@@ -165,21 +167,18 @@ def _nearest_on_segment(x, y, ax, ay, bx, by):  # the nearest point q of a -> b 
 @numba.njit(cache=True, nogil=True)
 def _dense_walls(points, a, b, reach):
     """fence_walls for a fence of few segments: each point's nearest distance to the boundary and
-    whether it is inside (even-odd over the rings' edges; on the boundary counts as inside), then
+    whether it is inside (``inside_rings``: even-odd over the rings' edges; on the boundary counts
+    as inside), then
     the walls within reach (inside) or the nearest (outside), in two passes (count, fill)."""
     m, count = points.shape[0], a.shape[0]
     nearest = np.full(m, np.inf)
-    inside = np.zeros(m, np.bool_)
+    inside = inside_rings(points, a, b)
     for i in range(m):
         x, y = points[i, 0], points[i, 1]
-        crossings = False
         for k in range(count):
             gx, gy = _nearest_on_segment(x, y, a[k, 0], a[k, 1], b[k, 0], b[k, 1])
             nearest[i] = min(nearest[i], math.hypot(gx, gy))
-            spans = (a[k, 1] > y) != (b[k, 1] > y)
-            if spans and x < a[k, 0] + (y - a[k, 1]) * (b[k, 0] - a[k, 0]) / (b[k, 1] - a[k, 1]):
-                crossings = not crossings
-        inside[i] = crossings or nearest[i] < ON_BOUNDARY_M
+        inside[i] = inside[i] or nearest[i] < ON_BOUNDARY_M
     rows = np.empty(0, np.int64)
     normal = np.empty((0, 2))
     distance = np.empty(0)
@@ -212,20 +211,15 @@ def _dense_walls(points, a, b, reach):
 @numba.njit(cache=True, nogil=True)
 def _dense_outside(points, rows, a, b):
     """fence_outside for a fence of few segments: 0 for a point inside by the even-odd rule over
-    the rings' edges, else its distance to the nearest segment (0 on the boundary, as GEOS's)."""
-    m, count = points.shape[0], a.shape[0]
-    out = np.zeros(m)
-    for i in range(m):
-        if not rows[i]:
+    the rings' edges (``inside_rings``), else its distance to the nearest segment (0 on the boundary, as GEOS's)."""
+    out = np.zeros(points.shape[0])
+    inside = inside_rings(points, a, b)
+    for i in range(points.shape[0]):
+        if not rows[i] or inside[i]:
             continue
-        x, y = points[i, 0], points[i, 1]
-        crossings = False
         nearest = np.inf
-        for k in range(count):
-            gx, gy = _nearest_on_segment(x, y, a[k, 0], a[k, 1], b[k, 0], b[k, 1])
+        for k in range(a.shape[0]):
+            gx, gy = _nearest_on_segment(points[i, 0], points[i, 1], a[k, 0], a[k, 1], b[k, 0], b[k, 1])
             nearest = min(nearest, math.hypot(gx, gy))
-            spans = (a[k, 1] > y) != (b[k, 1] > y)
-            if spans and x < a[k, 0] + (y - a[k, 1]) * (b[k, 0] - a[k, 0]) / (b[k, 1] - a[k, 1]):
-                crossings = not crossings
-        out[i] = 0.0 if crossings else nearest
+        out[i] = nearest
     return out
