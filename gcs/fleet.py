@@ -25,10 +25,10 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
-from gcs.coverage.voronoi import points_inside
-from gcs.fence import FenceShape, _dense_walls, fence_outside, fence_walls, outside_band
+from gcs.coverage.voronoi import inside_rings, region_rings
+from gcs.fence import FenceShape, _dense_outside, _dense_walls, fence_outside, fence_walls
 from gcs.regions import Fence
-from gcs.separation import _held_in_cells, close_pairs, limit_to_buffered_cells
+from gcs.separation import _close_pairs, _held_in_cells, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
 from gcs.takeoff import CLIMBED_M, transit_layer
 from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UsvTelemetry
@@ -156,6 +156,44 @@ def _guarded_commands(
         for i in range(k):
             command[cover_rows[i], 0], command[cover_rows[i], 1] = held[i, 0], held[i, 1]
     return wall_rows, wall_normals, wall_distances, changed
+
+
+@numba.njit(cache=True, nogil=True)
+def _tick_outcome(
+    positions, altitude, flight, link_ok, phase, covering, target, mass, ra, rb, fence_a, fence_b, fence_out,
+    low, high, within_m, layer_m, was_outside, was_out_of_band,
+):  # fmt: skip
+    """What a tick ends with, in one compiled pass (a dozen numpy calls each were most of its
+    tail): who is airborne (not on the ground, and heard), each covering UAV's |p - c| and m_i
+    (NaN for the others), who is inside D(t) (the even-odd rule over its rings ``ra`` -> ``rb``),
+    how far each airborne UAV is outside the fence (``_dense_outside`` over its segments
+    ``fence_a`` -> ``fence_b``; none given: ``fence_out`` as it is) and outside the altitude band
+    [low, high] (those held to their altitude: covering, or at or on their way to the boat),
+    whether either changed for anyone since ``was_outside``/``was_out_of_band``, and the pairs
+    closer than the separation (``_close_pairs``; none when ``within_m`` is 0)."""
+    n = positions.shape[0]
+    airborne = np.empty(n, np.bool_)
+    error, mass_seen = np.full(n, np.nan), np.full(n, np.nan)
+    for i in range(n):
+        airborne[i] = flight[i] != LANDED and link_ok[i]
+        if covering[i]:
+            error[i] = np.hypot(positions[i, 0] - target[i, 0], positions[i, 1] - target[i, 1])
+            mass_seen[i] = mass[i]
+    inside = inside_rings(positions, ra, rb)
+    if fence_a.shape[0]:
+        fence_out = _dense_outside(positions, airborne, fence_a, fence_b)
+    band_out = np.zeros(n)
+    crossed = False
+    for i in range(n):
+        if airborne[i] and (phase[i] == COVERING or phase[i] == RETURNING or phase[i] == WAITING):
+            band_out[i] = max(low - altitude[i], 0.0) + max(altitude[i] - high, 0.0)
+        if (fence_out[i] > 0.0) != was_outside[i] or (band_out[i] > 0.0) != was_out_of_band[i]:
+            crossed = True
+    if within_m > 0.0:
+        first, second, apart = _close_pairs(positions, airborne, altitude, within_m, layer_m)
+    else:
+        first, second, apart = np.empty(0, np.intp), np.empty(0, np.intp), np.empty(0)
+    return airborne, error, mass_seen, inside, fence_out, band_out, crossed, first, second, apart
 
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
@@ -572,13 +610,25 @@ class FleetManager:
         if self._sent.shape[1] > 1:  # newest first: one shift, in place (an ideal vehicle keeps one)
             self._sent[:, 1:] = self._sent[:, :-1].copy()
         self._sent[:, 0] = command
-        airborne = (tel.flight != LANDED) & tel.link_ok  # a UAV not heard is not counted in the air
-        if self.separation_radius > 0.0:
-            self._breaches(t, positions, tel.altitude, airborne, events)
-        fence_out = band_out = None
-        if self.fence is not None and fence_shape is not None:
-            fence_out, band_out = self._fence_breaches(t, positions, tel.altitude, airborne, fence_shape, events)
-        gap = positions - target
+        up_now = tel.flight != LANDED  # airborne: up, and heard (a UAV not heard is not counted in the air)
+        fence_on = self.fence is not None and fence_shape is not None
+        dense = fence_on and fence_shape.tree is None and fence_shape.a.shape[0] > 0
+        # A large fence (a tree of segments) is measured by GEOS; a small one in _tick_outcome.
+        given = np.zeros(n) if not fence_on or dense else fence_outside(positions, fence_shape, tel.link_ok & up_now)
+        ra, rb = region_rings(region)
+        airborne, error, mass_seen, inside, fence_out, band_out, crossed, first, second, apart = _tick_outcome(
+            positions, tel.altitude, tel.flight, tel.link_ok, self.phase, covering, target, mass,
+            np.ascontiguousarray(ra), np.ascontiguousarray(rb),
+            fence_shape.a if dense else _NO_POINTS, fence_shape.b if dense else _NO_POINTS, given,
+            self.fence.low if fence_on else 0.0, self.fence.high if fence_on else 0.0,
+            2.0 * self.separation_radius, ALTITUDE_GAP_M, self._outside, self._out_of_band,
+        )  # fmt: skip
+        if self.separation_radius > 0.0 and (first.size or self._breaching):
+            self._breaches(t, first, second, apart, events)
+        if not fence_on:
+            fence_out = band_out = None
+        elif crossed:
+            self._fence_breaches(t, tel.altitude, fence_out, band_out, events)
         return TickRecord(
             t=t,
             ids=self.ids,
@@ -588,11 +638,11 @@ class FleetManager:
             airborne=airborne,
             covering=covering,
             target=target,
-            error=np.where(covering, np.hypot(gap[:, 0], gap[:, 1]), np.nan),
+            error=error,
             command=command,
             soc=tel.battery,
-            mass=np.where(covering, mass, np.nan),
-            inside=points_inside(positions, region),
+            mass=mass_seen,
+            inside=inside,
             region=region,
             cell_a=cell_a,
             cell_b=cell_b,
@@ -645,15 +695,15 @@ class FleetManager:
     def _breaches(
         self,
         t: float,
-        positions: NDArray[np.float64],
-        altitude: NDArray[np.float64],
-        airborne: NDArray[np.bool_],
+        first: NDArray[np.intp],
+        second: NDArray[np.intp],
+        apart: NDArray[np.float64],
         events: list[Event],
     ) -> None:
-        """A pair of airborne UAVs closer than the separation in the plane and within
-        ALTITUDE_GAP_M in altitude: an event when it begins (and not again until it has ended)."""
+        """The pairs (``first``, ``second``: rows; ``apart``: m in the plane) of airborne UAVs
+        closer than the separation and within ALTITUDE_GAP_M in altitude (``_close_pairs``): an
+        event when one begins (and not again until it has ended)."""
         now: set[tuple[int, int]] = set()
-        first, second, apart = close_pairs(positions, airborne, altitude, 2.0 * self.separation_radius, ALTITUDE_GAP_M)
         for i, j, gap in zip(first.tolist(), second.tolist(), apart.tolist(), strict=True):
             now.add((i, j))
             if (i, j) not in self._breaching:
@@ -824,25 +874,20 @@ class FleetManager:
     def _fence_breaches(
         self,
         t: float,
-        positions: NDArray[np.float64],
         altitude: NDArray[np.float64],
-        airborne: NDArray[np.bool_],
-        fence: FenceShape,
+        out: NDArray[np.float64],
+        band: NDArray[np.float64],
         events: list[Event],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """How far each airborne UAV is outside the fence's polygon, and each UAV held to its
-        altitude (covering, or at or on its way to the boat) outside the band: an event when it
+    ) -> None:
+        """How far each airborne UAV is outside the fence's polygon (``out``), and each UAV held
+        to its altitude outside the band (``band``), m, against the tick before: an event when it
         goes out and when it is back (``fence_breach``/``fence_return``, ``altitude_breach``/
-        ``altitude_return``)."""
-        assert self.fence is not None
-        out = fence_outside(positions, fence, airborne)
-        held = airborne & in_phases(self.phase, COVERING, RETURNING, WAITING)
-        band = np.where(held, outside_band(altitude, self.fence.low, self.fence.high), 0.0)
+        ``altitude_return``). Called when some UAV crossed (``_tick_outcome``)."""
         for now, before, far, kind, what in (
             (out > 0.0, self._outside, out, "fence", "outside the fence"),
             (band > 0.0, self._out_of_band, band, "altitude", "outside the altitude band"),
         ):
-            for row in np.flatnonzero(now != before):  # most ticks: none
+            for row in np.flatnonzero(now != before):
                 phase = Phase(int(self.phase[row])).label
                 if now[row]:
                     detail = f"{far[row]:.2f} m {what} ({phase}); brought back"
@@ -852,7 +897,6 @@ class FleetManager:
                 else:
                     events.append(Event(t, self.ids[row], f"{kind}_return", f"back inside ({phase})"))
             before[:] = now
-        return out, band
 
     def _centroid_motion(
         self, t: float, controlled: NDArray[np.intp], cover_rows: NDArray[np.intp], usv_velocity: NDArray[np.float64]
