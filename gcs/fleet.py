@@ -158,6 +158,59 @@ def _guarded_commands(
     return wall_rows, wall_normals, wall_distances, changed
 
 
+# What _phase_moves logs, in the order it decides them.
+LINK_LOST, LINK_RECOVERED, MOVE_LANDED, MOVE_REJOIN, MOVE_TIMEOUT, MOVE_GROUNDED, MOVE_AT_BOAT = range(7)
+
+
+@numba.njit(cache=True, nogil=True)
+def _phase_moves(
+    phase, since, flight, link_ok, was_link_ok, t, timeout, positions, usv, swing, decay, caught_up, land_radius,
+):  # fmt: skip
+    """What the vehicles' reports move the mission on by, in one compiled pass (each check was a
+    few numpy calls, most ticks for nobody), in this order: links lost and recovered (against
+    ``was_link_ok``, updated), landed (LANDING and on the ground: CHARGING), rejoined (LAUNCHING
+    and flying: COVERING), landing timeouts (LANDING for longer than ``timeout``: DOWN), grounded
+    (heard, on the ground while COVERING, RETURNING or WAITING: READY if covering, else CHARGING),
+    each landing UAV's ``swing`` (its offset from the pad, the larger of now and the last one
+    times ``decay``; 0 for the others) and RETURNING UAVs at the boat (``caught_up``, within
+    ``land_radius``, flying: WAITING). ``phase`` and ``since`` are updated in place; returns the
+    log: (row, what, the phase it left) per move."""
+    n = phase.shape[0]
+    log = np.empty((4 * n + 1, 3), np.int64)
+    count = 0
+    for i in range(n):
+        if link_ok[i] != was_link_ok[i]:
+            log[count, 0], log[count, 1], log[count, 2] = i, LINK_RECOVERED if link_ok[i] else LINK_LOST, phase[i]
+            count += 1
+            was_link_ok[i] = link_ok[i]
+    for step in range(4):
+        for i in range(n):
+            p = phase[i]
+            flying = flight[i] == FLYING and link_ok[i]
+            if step == 0 and p == LANDING and flight[i] == LANDED:
+                move, to = MOVE_LANDED, CHARGING
+            elif step == 1 and p == LAUNCHING and flying:
+                move, to = MOVE_REJOIN, COVERING
+            elif step == 2 and p == LANDING and t - since[i] > timeout:
+                move, to = MOVE_TIMEOUT, DOWN
+            elif step == 3 and link_ok[i] and flight[i] == LANDED and p in (COVERING, RETURNING, WAITING):
+                move, to = MOVE_GROUNDED, READY if p == COVERING else CHARGING
+            else:
+                continue
+            phase[i], since[i] = to, t
+            log[count, 0], log[count, 1], log[count, 2] = i, move, p
+            count += 1
+    for i in range(n):
+        offset = np.hypot(positions[i, 0] - usv[0], positions[i, 1] - usv[1])
+        swing[i] = max(offset, swing[i] * decay) if phase[i] == LANDING else 0.0
+        near = offset < land_radius
+        if phase[i] == RETURNING and caught_up[i] and near and flight[i] == FLYING and link_ok[i]:
+            phase[i], since[i] = WAITING, t
+            log[count, 0], log[count, 1], log[count, 2] = i, MOVE_AT_BOAT, RETURNING
+            count += 1
+    return log[:count]
+
+
 @numba.njit(cache=True, nogil=True)
 def _tick_outcome(
     positions, altitude, flight, link_ok, phase, covering, target, mass, ra, rb, fence_a, fence_b, fence_out,
@@ -322,6 +375,14 @@ class FleetManager:
         self._nobody.setflags(write=False)
         self._out_of_band = np.zeros(n, dtype=bool)  # outside its altitude band now (said once)
 
+    def _say_region(self, t: float, repaired: bool, events: list[Event]) -> bool:
+        """An event when the flood polygon has become self-intersecting (split by make_valid), or
+        valid again."""
+        detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
+        events.append(Event(t, "", "region_repaired" if repaired else "region_valid", detail))
+        self._repaired = repaired
+        return True
+
     def _set_phase(self, row: int, phase: int, t: float) -> None:
         self.phase[row] = phase
         self.since[row] = t
@@ -341,62 +402,48 @@ class FleetManager:
 
         for uav, kind, detail in self.backend.drain_events():  # what the autopilots said
             events.append(Event(t, uav, kind, detail))
-        # A UAV silent too long is lost: out of the tessellation until it is heard again.
         link_ok = tel.link_ok
-        for row in np.flatnonzero(link_ok != self.link_ok):
-            events.append(Event(t, self.ids[row], "recovered" if link_ok[row] else "lost"))
-        self.link_ok = link_ok.copy()
         flying &= link_ok
 
         region, repaired = self.region.polygon_at(t)
         fence_shape = self.fence.shape_at(region, t) if self.fence is not None else None
-        if repaired != self._repaired:
-            detail = "self-intersecting flood polygon split by make_valid" if repaired else ""
-            events.append(Event(t, "", "region_repaired" if repaired else "region_valid", detail))
-            self._repaired = repaired
 
-        # What the vehicles report moves the mission on.
-        # Which phases anyone is in: most ticks nobody lands, launches or heads home, and the
-        # checks of those phases are skipped (each is a few numpy calls).
-        present = set(self.phase.tolist())
-        any_landing = LANDING in present
-        for row in np.flatnonzero((self.phase == LANDING) & (tel.flight == LANDED)) if any_landing else ():
-            self._set_phase(row, CHARGING, t)
-            self.controller.release(self.ids[row])
-            events.append(Event(t, self.ids[row], "landed"))
-        for row in np.flatnonzero((self.phase == LAUNCHING) & flying) if LAUNCHING in present else ():
-            self._set_phase(row, COVERING, t)
-            events.append(Event(t, self.ids[row], "rejoin"))
-        timeout = self.config.transit.landing_timeout_s
-        for row in np.flatnonzero((self.phase == LANDING) & (t - self.since > timeout)) if any_landing else ():
-            # Not down in time (a land detector that never fires, a refusal): say so, and count it
-            # out, rather than wait for it for ever; it holds where it is for the operator.
+        # What the vehicles report moves the mission on (_phase_moves): a UAV silent too long is
+        # lost, out of the tessellation until it is heard again; one landed charges; one launched
+        # and flying covers. One not down in time (a land detector that never fires, a refusal)
+        # is counted out, rather than waited for for ever: it holds where it is for the operator.
+        # One on the ground while the mission had it in the air (restarted, disarmed) flies no
+        # more, whatever it was doing: ready to be launched again if it was covering, else
+        # waiting where it is, as if charging, for the schedule. One on its way home at the boat
+        # waits for a pad (or holds near it).
+        moves = _phase_moves(
+            self.phase, self.since, tel.flight, link_ok, self.link_ok, t, self.config.transit.landing_timeout_s,
+            positions, usv, self.swing, float(np.exp(-dt / SWING_MEMORY_S)), self.caught_up,
+            self.config.transit.land_radius,
+        )  # fmt: skip
+        said_region = repaired == self._repaired
+        for row, move, was in moves.tolist():
+            if move > LINK_RECOVERED and not said_region:
+                said_region = self._say_region(t, repaired, events)
             uav = self.ids[row]
-            vehicles[uav].hold()
-            self.controller.release(uav)
-            self._set_phase(row, DOWN, t)
-            events.append(Event(t, uav, "landing_timeout", f"not landed {timeout:.0f} s after it began; unavailable"))
-        # On the ground while the mission had it in the air (restarted, disarmed): it flies no
-        # more, whatever it was doing. One that was covering is ready to be launched again;
-        # one that was on its way home waits where it is, as if charging, for the schedule.
-        grounded = link_ok & (tel.flight == LANDED) & in_phases(self.phase, COVERING, RETURNING, WAITING)
-        for row in np.flatnonzero(grounded):
-            uav = self.ids[row]
-            was = Phase(int(self.phase[row])).label
-            self.controller.release(uav)
-            self._set_phase(row, READY if self.phase[row] == COVERING else CHARGING, t)
-            events.append(Event(t, uav, "grounded", f"on the ground while {was}; out of the tessellation"))
-        swinging, caught_up = any_landing or bool(self.swing.any()), bool(self.caught_up.any())
-        if swinging or caught_up:
-            gap = positions - usv
-            offset = np.hypot(gap[:, 0], gap[:, 1])
-            if swinging:
-                landing_rows = self.phase == LANDING
-                self.swing = np.where(landing_rows, np.maximum(offset, self.swing * np.exp(-dt / SWING_MEMORY_S)), 0.0)
-            if caught_up:
-                near_usv = offset < self.config.transit.land_radius
-                for row in np.flatnonzero((self.phase == RETURNING) & self.caught_up & near_usv & flying):
-                    self._set_phase(row, WAITING, t)  # at the boat: a pad now, or hold near it
+            if move in (LINK_LOST, LINK_RECOVERED):
+                events.append(Event(t, uav, "recovered" if move == LINK_RECOVERED else "lost"))
+            elif move == MOVE_LANDED:
+                self.controller.release(uav)
+                events.append(Event(t, uav, "landed"))
+            elif move == MOVE_REJOIN:
+                events.append(Event(t, uav, "rejoin"))
+            elif move == MOVE_TIMEOUT:
+                vehicles[uav].hold()
+                self.controller.release(uav)
+                detail = f"not landed {self.config.transit.landing_timeout_s:.0f} s after it began; unavailable"
+                events.append(Event(t, uav, "landing_timeout", detail))
+            elif move == MOVE_GROUNDED:
+                self.controller.release(uav)
+                label = Phase(was).label
+                events.append(Event(t, uav, "grounded", f"on the ground while {label}; out of the tessellation"))
+        if not said_region:
+            self._say_region(t, repaired, events)
 
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
