@@ -15,7 +15,6 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from shapely.geometry.base import BaseGeometry
 
 from gcs.battery import Phase, Scheduler, UavStatus, UsvState, intercept
 from gcs.config import FleetConfig
@@ -25,7 +24,7 @@ from gcs.coverage.cvt import CVTResult, cvt
 from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
-from gcs.coverage.voronoi import inside_rings, region_rings
+from gcs.coverage.voronoi import Region, inside_rings, region_rings
 from gcs.fence import FenceShape, _dense_outside, _dense_walls, fence_outside, fence_walls
 from gcs.regions import Fence
 from gcs.separation import _close_pairs, _held_in_cells, limit_to_buffered_cells
@@ -294,7 +293,7 @@ class TickRecord:
     soc: NDArray[np.float64]  # (n,) state of charge, 0..1 (NaN: unknown)
     mass: NDArray[np.float64]  # (n,) m_i for covering UAVs; NaN otherwise
     inside: NDArray[np.bool_]  # (n,) inside D(t)
-    region: BaseGeometry
+    region: Region  # D(t); as_geometry gives its polygon
     cell_a: NDArray[np.float64]  # (S, 2) every covering UAV's cell boundary as segments a -> b,
     cell_b: NDArray[np.float64]  # (S, 2) the cell on the left of each
     cell_owner: NDArray[np.intp]  # (S,) the row (fleet-file order) of the UAV whose cell it bounds
@@ -405,7 +404,7 @@ class FleetManager:
         link_ok = tel.link_ok
         flying &= link_ok
 
-        region, repaired = self.region.polygon_at(t)
+        region, repaired = self.region.outline_at(t)
         fence_shape = self.fence.shape_at(region, t) if self.fence is not None else None
 
         # What the vehicles report moves the mission on (_phase_moves): a UAV silent too long is

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.battery import Phase
+from gcs.coverage.voronoi import as_geometry
 from gcs.fleet import Event, TickRecord
 
 APPLICATION_ID = "gcs"
@@ -419,7 +420,8 @@ class Recorder:
         rows = len(records)
         uav_index = np.arange(n)
 
-        rec.send_columns("map/region", indexes=times, columns=[strips_column([[r.region] for r in records])])
+        regions = strips_column([[as_geometry(r.region)] for r in records])
+        rec.send_columns("map/region", indexes=times, columns=[regions])
         rec.send_columns(
             "map/cells",
             indexes=times,

@@ -14,6 +14,7 @@ from shapely.geometry.base import BaseGeometry
 from gcs.config import ConfigError, FleetConfig
 from gcs.coverage.geojson import FramedRegion, GeoJsonError, StaticRegion, load_geojson
 from gcs.coverage.region import MovingPolygon, RegionMotion
+from gcs.coverage.voronoi import Region, as_geometry
 from gcs.fence import FenceShape, fence_polygon
 from gcs.geodesy import LocalFrame
 
@@ -84,16 +85,16 @@ class Fence:
         self.margin_m = margin_m
         self.low, self.high = low, high
         self._shape = FenceShape.of(fixed) if fixed is not None else None
-        self._around: BaseGeometry | None = None  # the region the shape was grown from
+        self._around: Region | None = None  # the region the shape was grown from
         self._built = -math.inf  # and when
 
-    def shape_at(self, region: BaseGeometry, t: float) -> FenceShape:
+    def shape_at(self, region: Region, t: float) -> FenceShape:
         """The fence around this tick's flood polygon: grown again when the flood has changed and
         FENCE_REFRESH_S has passed (a flood's edge moves a metre or two in that time, a tenth of
         the margin; growing it takes a tenth of a millisecond, every tick)."""
         stale = region is not self._around and (t - self._built >= FENCE_REFRESH_S or t < self._built)
         if self.fixed is None and (self._shape is None or stale):
-            self._shape = FenceShape.of(fence_polygon(region, self.margin_m))
+            self._shape = FenceShape.of(fence_polygon(as_geometry(region), self.margin_m))
             self._around, self._built = region, t
         assert self._shape is not None
         return self._shape

@@ -30,18 +30,18 @@ def test_a_mavlink_fleet_file_is_given_starts_apart_round_the_boat():
 
 
 def test_the_warm_up_takes_the_tick_s_kernels_through_their_first_call():
-    """In a fresh process: before it, the kernels of the coverage step, the guard, the breaches
-    and FATII have no compiled version; after it, each has one (compiled, or loaded from numba's
+    """In a fresh process: before it, the kernels of the coverage step, the guard, the tick's
+    phase moves and its outcome (the breaches among it) and FATII have no compiled version; after it, each has one (compiled, or loaded from numba's
     cache), so the mission's first tick compiles nothing."""
     script = f"""
 import json
 from pathlib import Path
 from gcs.config import load_fleet
 from gcs.warmup import compile_kernels
-import gcs.fleet, gcs.fence, gcs.separation, gcs.control.fatii
+import gcs.fleet, gcs.control.fatii
 import importlib
 cvt = importlib.import_module("gcs.coverage.cvt")
-kernels = [cvt._small_cvt, gcs.fleet._guarded_commands, gcs.fence._dense_outside, gcs.separation._close_pairs,
+kernels = [cvt._small_cvt, gcs.fleet._guarded_commands, gcs.fleet._phase_moves, gcs.fleet._tick_outcome,
            gcs.control.fatii._fatii_update]
 assert not any(k.signatures for k in kernels)
 compile_kernels(load_fleet(Path({str(ROOT / "examples" / "fleet-mavlink.yaml")!r}), ["controller.kind=fatii"]))

@@ -33,8 +33,10 @@ from gcs.coverage.integrals import _moments_kernel, standard_moments
 from gcs.coverage.region import polygonal_part
 from gcs.coverage.voronoi import (
     ALL_PAIRS_MAX,
+    Region,
     Tessellation,
     _small_cells,
+    as_geometry,
     inside_rings,
     nearest_site,
     region_rings,
@@ -51,7 +53,7 @@ class CVTResult:
     def __init__(
         self,
         points: NDArray[np.float64],
-        region: BaseGeometry,
+        region: Region,
         tessellation: Tessellation | None,
         mass: NDArray[np.float64],
         centroid: NDArray[np.float64],
@@ -87,7 +89,7 @@ class CVTResult:
         Built on first use (with GEOS): the integrals do not need polygons.
         """
         if self._cells is None:
-            self._cells = polygon_cells(self.points, self.region)
+            self._cells = polygon_cells(self.points, as_geometry(self.region))
         return self._cells
 
     def derivatives(
@@ -293,10 +295,11 @@ def _nearest_on_cells(tess: Tessellation, cells: NDArray[np.intp], points: NDArr
     return out
 
 
-def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult:
+def cvt(points: ArrayLike, region: Region, density: Gaussian) -> CVTResult:
     """Voronoi cells of ``points`` clipped to ``region``, their masses and centroids of ``density``.
 
-    points: (n, 2) metres; region: shapely Polygon or MultiPolygon (non-convex, holes allowed);
+    points: (n, 2) metres; region: shapely Polygon or MultiPolygon (non-convex, holes allowed), or
+    an ``Outline`` of one (its polygon is built only if a fallback below needs it);
     density: the normalised Gaussian of eq. (17). See the module docstring for the defined
     results on degenerate inputs.
     """
@@ -348,11 +351,11 @@ def cvt(points: ArrayLike, region: BaseGeometry, density: Gaussian) -> CVTResult
     if empty_cell.any():
         # A point outside the region with no share of it: draw it to the nearest point of the region.
         with np.errstate(divide="ignore", invalid="ignore"):
-            nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), region)
+            nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), as_geometry(region))
         centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
     # A centroid lies in its own cell when it is in the region and its own point is the nearest.
     if in_region is None:
-        in_region = shapely.contains_xy(region, centroid[:, 0], centroid[:, 1])
+        in_region = shapely.contains_xy(as_geometry(region), centroid[:, 0], centroid[:, 1])
     if d > PAIRWISE_NEAREST_MAX:
         own = nearest_site(sites, raw) == np.arange(d)  # (a cell without mass is never projected)
     projected = has_mass & ~(in_region & own)

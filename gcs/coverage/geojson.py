@@ -29,7 +29,8 @@ from shapely.geometry.base import BaseGeometry
 
 from gcs.config import MAX_FRAME_VERTICES, MAX_GEOJSON_BYTES, MAX_REGION_VERTICES
 from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
-from gcs.coverage.region import repair
+from gcs.coverage.region import outline_of_ring, repair
+from gcs.coverage.voronoi import Outline, Region
 from gcs.geodesy import LocalFrame
 
 
@@ -160,9 +161,13 @@ class StaticRegion:
 
     def __init__(self, polygon: BaseGeometry) -> None:
         self.polygon = polygon
+        self._outline = Outline.of(polygon)  # its edges read out of GEOS once, not every tick
 
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         return self.polygon, False
+
+    def outline_at(self, t: float) -> tuple[Region, bool]:
+        return self._outline, False
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity | None:
         return None
@@ -248,6 +253,9 @@ class FramedRegion:
 
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         return repair(shapely.Polygon(self.vertices_at(t)))
+
+    def outline_at(self, t: float) -> tuple[Region, bool]:
+        return outline_of_ring(self.vertices_at(t))
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity | None:
         if self._interval(t) is None:

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
-from gcs.coverage.voronoi import remember_rings
+from gcs.coverage.voronoi import Outline, Region, as_geometry
 
 # A piece of a repaired polygon smaller than this share of the whole is a sliver left where two
 # edges crossed: it carries no area worth covering, and GEOS's overlay misbehaves on it.
@@ -107,17 +107,36 @@ def simple_ring_area(vertices: NDArray[np.float64]) -> float:
     return area
 
 
-def polygon_of_ring(vertices: NDArray[np.float64]) -> tuple[BaseGeometry, bool]:
-    """The polygon of one ring of vertices (V, 2; not closed), valid, and whether it needed repair
-    (``repair``). A ring plainly simple skips GEOS's validity check, and its edges go straight to
-    the tessellation (``remember_rings``)."""
-    polygon = shapely.polygons(vertices)
+@numba.njit(cache=True, nogil=True)
+def ring_edges(vertices: NDArray[np.float64], ccw: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The edges a -> b of the ring through ``vertices`` (V, 2; not closed), counter-clockwise:
+    as given if ``ccw``, else reversed (from the same first vertex)."""
+    v = vertices.shape[0]
+    a, b = np.empty((v, 2)), np.empty((v, 2))
+    for i in range(v):
+        k = i if ccw else (v - i) % v
+        a[i, 0], a[i, 1] = vertices[k, 0], vertices[k, 1]
+    for i in range(v):
+        b[i, 0], b[i, 1] = a[(i + 1) % v, 0], a[(i + 1) % v, 1]
+    return a, b
+
+
+def outline_of_ring(vertices: NDArray[np.float64]) -> tuple[Region, bool]:
+    """The region of one ring of vertices (V, 2; not closed), valid, and whether it needed repair
+    (``repair``). A ring plainly simple skips GEOS altogether: an ``Outline`` of its edges, whose
+    polygon is built if something asks for it; else GEOS checks it, and repairs it if need be."""
     if vertices.shape[0] <= SIMPLE_TEST_MAX:
-        area = simple_ring_area(np.ascontiguousarray(vertices, dtype=np.float64))
+        ring = np.ascontiguousarray(vertices, dtype=np.float64)
+        area = simple_ring_area(ring)
         if area != 0.0:
-            remember_rings(polygon, vertices, area > 0.0)
-            return polygon, False
-    return repair(polygon)
+            return Outline(*ring_edges(ring, area > 0.0), vertices=ring), False
+    return repair(shapely.polygons(vertices))
+
+
+def polygon_of_ring(vertices: NDArray[np.float64]) -> tuple[BaseGeometry, bool]:
+    """``outline_of_ring`` as a shapely polygon."""
+    region, repaired = outline_of_ring(vertices)
+    return as_geometry(region), repaired
 
 
 def repair(polygon: BaseGeometry) -> tuple[BaseGeometry, bool]:
@@ -132,9 +151,12 @@ def repair(polygon: BaseGeometry) -> tuple[BaseGeometry, bool]:
 
 
 class RegionMotion(Protocol):
-    """What the fleet manager needs of the flood: D(t), and its outline's velocity at t."""
+    """What the fleet manager needs of the flood: D(t) (``outline_at``: as an ``Outline`` where
+    its polygon can wait until asked for), and its outline's velocity at t."""
 
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]: ...
+
+    def outline_at(self, t: float) -> tuple[Region, bool]: ...
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity | None: ...
 
@@ -188,6 +210,10 @@ class MovingPolygon:
     def polygon_at(self, t: float) -> tuple[BaseGeometry, bool]:
         """D(t), valid and polygonal, and whether it needed repair at this t."""
         return polygon_of_ring(self.vertices_at(t))
+
+    def outline_at(self, t: float) -> tuple[Region, bool]:
+        """``polygon_at``, the polygon built only when asked for if D(t) is plainly simple."""
+        return outline_of_ring(self.vertices_at(t))
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity:
         """The velocity of the outline's points at t (linear along each edge, as the vertices move)."""

@@ -54,29 +54,52 @@ class Tessellation:
     region_pieces: int = 0  # the first this many segments of edge_a/edge_b lie on the region's boundary
 
 
-# Rings already known for a geometry (``remember_rings``): the last few regions, held, so that an
-# id is never reused while it is here.
-_KNOWN_RINGS: dict[int, tuple[BaseGeometry, NDArray[np.float64], NDArray[np.float64]]] = {}
-KNOWN_RINGS_MAX = 4
+class Outline:
+    """A region known by its rings' edges ``ra`` -> ``rb`` (exteriors counter-clockwise, holes
+    clockwise), its shapely polygon built only when something asks for it (``polygon``): the
+    tessellation of a small fleet and the even-odd tests read only the edges, and building the
+    polygon of a moving flood every tick cost a tenth of the tick. Give ``polygon`` if it is
+    built already, else the ``vertices`` of its one ring (V, 2; not closed) to build it from."""
+
+    __slots__ = ("_polygon", "_vertices", "ra", "rb")
+
+    def __init__(
+        self,
+        ra: NDArray[np.float64],
+        rb: NDArray[np.float64],
+        polygon: BaseGeometry | None = None,
+        vertices: NDArray[np.float64] | None = None,
+    ) -> None:
+        if polygon is None and vertices is None:
+            raise ValueError("an Outline needs its polygon or the vertices of its ring")
+        self.ra, self.rb = ra, rb
+        self._polygon, self._vertices = polygon, vertices
+
+    @classmethod
+    def of(cls, region: BaseGeometry) -> Outline:
+        """The outline of a shapely geometry (its edges read out of GEOS once)."""
+        ra, rb = region_rings(region)
+        return cls(np.ascontiguousarray(ra), np.ascontiguousarray(rb), polygon=region)
+
+    @property
+    def polygon(self) -> BaseGeometry:
+        if self._polygon is None:
+            self._polygon = shapely.polygons(self._vertices)
+        return self._polygon
 
 
-def remember_rings(region: BaseGeometry, vertices: NDArray[np.float64], ccw: bool) -> None:
-    """Tell ``region_rings`` the edges of a region just built from one simple ring of
-    ``vertices`` (V, 2; not closed) that is counter-clockwise or not: the builder knows them, and
-    reading them back out of GEOS was as costly as the tessellation itself."""
-    ring = vertices if ccw else np.concatenate([vertices[:1], vertices[:0:-1]])  # as reversed
-    ra = np.ascontiguousarray(ring, dtype=np.float64)
-    rb = np.concatenate([ra[1:], ra[:1]])
-    while len(_KNOWN_RINGS) >= KNOWN_RINGS_MAX:
-        del _KNOWN_RINGS[next(iter(_KNOWN_RINGS))]
-    _KNOWN_RINGS[id(region)] = (region, ra, rb)
+Region = BaseGeometry | Outline  # D(t) as a polygon, or as an Outline whose polygon is built on demand
 
 
-def region_rings(region: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def as_geometry(region: Region) -> BaseGeometry:
+    """The shapely geometry of a region given either way."""
+    return region.polygon if isinstance(region, Outline) else region
+
+
+def region_rings(region: Region) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The region's edges A -> B, exteriors counter-clockwise and holes clockwise."""
-    known = _KNOWN_RINGS.get(id(region))
-    if known is not None and known[0] is region:
-        return known[1], known[2]
+    if isinstance(region, Outline):
+        return region.ra, region.rb
     if isinstance(region, shapely.Polygon) and not region.interiors:  # the common case, quickly
         ring = region.exterior
         coords = shapely.get_coordinates(ring)
@@ -91,7 +114,7 @@ def region_rings(region: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.
     return coords[:-1][same], coords[1:][same]
 
 
-def points_inside(points: NDArray[np.float64], region: BaseGeometry) -> NDArray[np.bool_]:
+def points_inside(points: NDArray[np.float64], region: Region) -> NDArray[np.bool_]:
     """Whether each point (m, 2) is inside the region: the even-odd rule over its rings' edges
     (``region_rings``; holes and parts included), compiled, as the tessellation's own test. A
     point on the boundary may fall either way; GEOS's contains_xy costs more than this whole
@@ -288,13 +311,13 @@ def _cut(
     return out_row, np.concatenate([lo[whole], all_at[same]]), np.concatenate([hi[whole], all_at[same + 1]])
 
 
-def tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellation:
+def tessellate(sites: NDArray[np.float64], region: Region) -> Tessellation:
     """The boundary segments of the Voronoi cells of distinct ``sites`` clipped to ``region``."""
     with np.errstate(divide="ignore", invalid="ignore"):
         return _tessellate(sites, region)
 
 
-def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellation:
+def _tessellate(sites: NDArray[np.float64], region: Region) -> Tessellation:
     n = sites.shape[0]
     ra, rb = region_rings(region)
     if ra.shape[0] == 0 or n == 0:
@@ -348,7 +371,7 @@ def _tessellate(sites: NDArray[np.float64], region: BaseGeometry) -> Tessellatio
         # Voronoi edges: cut at their crossings, keep the pieces whose midpoint is inside.
         row, s0, s1 = _cut(s_lo, s_hi, cross_p, cross_s)
         mid = q[row] + (0.5 * (s0 + s1))[:, None] * w[row]
-        inside = shapely.contains_xy(region, mid[:, 0] + origin[0], mid[:, 1] + origin[1])
+        inside = shapely.contains_xy(as_geometry(region), mid[:, 0] + origin[0], mid[:, 1] + origin[1])
         row, s0, s1 = row[inside], s0[inside], s1[inside]
         va = q[row] + s0[:, None] * w[row]
         vb = q[row] + s1[:, None] * w[row]
