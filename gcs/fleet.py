@@ -276,7 +276,7 @@ class Event:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: its frozen __init__ was a fortieth of the tick; it is never changed
 class TickRecord:
     """Everything one tick saw and did; arrays have one row per UAV, in fleet-file order."""
 

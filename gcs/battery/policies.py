@@ -118,8 +118,11 @@ class Scheduler:
 
     def landings(self, fleet: Sequence[UavStatus]) -> list[str]:
         """The UAVs holding at the boat that may land now: one per pad at a time, emptiest first."""
+        holding = [u for u in fleet if u.phase == Phase.WAITING]
+        if not holding:  # most ticks
+            return []
         busy = sum(1 for u in fleet if u.phase == Phase.LANDING)
-        holding = sorted((u for u in fleet if u.phase == Phase.WAITING), key=lambda u: (_soc(u), u.id))
+        holding.sort(key=lambda u: (_soc(u), u.id))
         return [u.id for u in holding[: max(0, self.plan.pads - busy)]]
 
     def charged(self, t: float, on_board: Sequence[UavStatus]) -> list[str]:

@@ -199,6 +199,8 @@ class FatiiController:
         self._open = np.zeros(0, dtype=bool)  # has an Euler step to finish
         self._capped = np.zeros((0, 2))  # the command of the last tick, capped (before any wall)
         self._frozen = np.zeros((0, 2))  # the saturated direction n of the last tick (0: none)
+        self._last_ids: list[str] = []  # the UAVs of the last step, and their slots (not to be written)
+        self._last_slots = np.zeros(0, dtype=np.intp)
 
     @property
     def d_hat(self) -> dict[str, NDArray[np.float64]]:
@@ -206,6 +208,8 @@ class FatiiController:
         return {uav: self._d_hat[slot].copy() for uav, slot in self._slot.items()}
 
     def _slots(self, ids: Sequence[str]) -> NDArray[np.intp]:
+        if self._last_ids == ids:  # most ticks: the same UAVs as the last
+            return self._last_slots
         for uav in ids:
             if uav not in self._slot:
                 self._slot[uav] = len(self._slot)
@@ -217,7 +221,9 @@ class FatiiController:
             self._open = np.concatenate([self._open, np.zeros(grow, dtype=bool)])
             self._capped = np.concatenate([self._capped, np.zeros((grow, 2))])
             self._frozen = np.concatenate([self._frozen, np.zeros((grow, 2))])
-        return np.array([self._slot[uav] for uav in ids], dtype=np.intp)
+        self._last_ids = list(ids)
+        self._last_slots = np.array([self._slot[uav] for uav in ids], dtype=np.intp)
+        return self._last_slots
 
     def step(
         self,

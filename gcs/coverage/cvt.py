@@ -19,6 +19,7 @@ Defined results for awkward inputs (never an exception):
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
@@ -173,13 +174,17 @@ def _centroids(
 
 
 @numba.njit(cache=True, nogil=True)
-def _small_cvt(sites, ra, rb, mean, sigma, test_own):  # fmt: skip
-    """cvt's arithmetic for a few distinct ``sites`` in a region of rings ``ra`` -> ``rb``, one
-    compiled pass: the clipped cells (``gcs.coverage.voronoi``), their standard moments (each
-    Voronoi edge once, then the region's pieces; ``gcs.coverage.integrals``), the centroids
-    (``_centroids``) and whether each raw centroid is in the region (even-odd over the rings, as
-    the tessellation's own test). Returns the Tessellation's arrays, then _centroids' five, then
-    that. At the paper's n = 8 the numpy glue between these steps was a third of the step."""
+def _small_cvt(sites, ra, rb, mean, sigma):  # fmt: skip
+    """cvt's arithmetic for a few distinct ``sites`` (at most PAIRWISE_NEAREST_MAX) in a region of
+    rings ``ra`` -> ``rb``, one compiled pass: the clipped cells (``gcs.coverage.voronoi``), their
+    standard moments (each Voronoi edge once, then the region's pieces;
+    ``gcs.coverage.integrals``), the centroids (``_centroids``), and which raw centroids are to be
+    projected into their cells: those with mass not in the region (even-odd over the rings, as
+    the tessellation's own test) or nearer another site. Returns the Tessellation's arrays, then
+    the masses, the raw centroids, the second moments, which cells have mass, the centroids (the
+    raw ones, a copy, for cvt to finish), which are projected, and whether any cell is empty and
+    any centroid projected. At the paper's n = 8 the numpy glue between these steps was a third
+    of the step."""
     edge_a, edge_b, owner, va, vb, v_left, v_right, pieces = _small_cells(sites, ra, rb)
     shared = pieces + va.shape[0]
     a, b = np.empty((shared, 2)), np.empty((shared, 2))
@@ -191,9 +196,27 @@ def _small_cvt(sites, ra, rb, mean, sigma, test_own):  # fmt: skip
         if e >= pieces:
             right[e] = v_right[e - pieces]
     mass, first, second = _moments_kernel(a, b, owner[:shared].copy(), right, sites.shape[0])
-    m, raw, about, has_mass, own = _centroids(mass, first, second, mean, sigma, sites, test_own)
+    m, raw, about, has_mass, own = _centroids(mass, first, second, mean, sigma, sites, True)
     inside = inside_rings(raw, ra, rb)
-    return edge_a, edge_b, owner, va, vb, v_left, v_right, pieces, m, raw, about, has_mass, own, inside
+    centroid = raw.copy()
+    projected = np.empty(m.shape[0], np.bool_)
+    any_empty = any_projected = False
+    for i in range(m.shape[0]):
+        projected[i] = has_mass[i] and not (inside[i] and own[i])
+        any_empty |= not has_mass[i]
+        any_projected |= projected[i]
+    cells = (edge_a, edge_b, owner, va, vb, v_left, v_right, pieces)
+    return cells, m, raw, about, has_mass, centroid, projected, any_empty, any_projected
+
+
+@numba.njit(cache=True, nogil=True)
+def _finite_and_coincident(pts: NDArray[np.float64]) -> tuple[bool, bool]:
+    """Whether the points are all finite, and whether two are at exactly the same place (all
+    pairs: for a few dozen points), in one pass."""
+    for i in range(pts.shape[0]):
+        if not (math.isfinite(pts[i, 0]) and math.isfinite(pts[i, 1])):
+            return False, False
+    return True, _any_coincident(pts)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -220,6 +243,17 @@ def as_points(points: ArrayLike) -> NDArray[np.float64]:
     if not np.all(np.isfinite(arr)):
         raise ValueError("points must be finite")
     return arr
+
+
+def _draw_into_region(
+    centroid: NDArray[np.float64], sites: NDArray[np.float64], has_mass: NDArray[np.bool_], region: Region
+) -> None:
+    """A point outside the region with no share of it (no mass): its centroid, in place, is the
+    nearest point of the region, so that it is drawn back in."""
+    empty_cell = ~has_mass
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), as_geometry(region))
+    centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
 
 
 def _duplicate_groups(pts: NDArray[np.float64]) -> NDArray[np.intp] | None:
@@ -303,27 +337,35 @@ def cvt(points: ArrayLike, region: Region, density: Gaussian) -> CVTResult:
     density: the normalised Gaussian of eq. (17). See the module docstring for the defined
     results on degenerate inputs.
     """
-    pts = as_points(points)
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim == 2 and pts.shape[1] == 2 and 0 < pts.shape[0] <= PAIRWISE_DUPLICATES_MAX:
+        finite, coincident = _finite_and_coincident(pts)  # as_points's check and the duplicates', at once
+        if not finite:
+            raise ValueError("points must be finite")
+        first = _duplicate_groups(pts) if coincident else None
+    else:
+        pts = as_points(pts)
+        first = _duplicate_groups(pts)
     n = pts.shape[0]
     if n == 0:
         empty = np.zeros((0, 2))
         return CVTResult(pts, region, None, np.zeros(0), empty, np.zeros(0, bool), empty, empty, density)
 
-    first = _duplicate_groups(pts)
     distinct = None if first is None else np.flatnonzero(first == np.arange(n))
     sites = pts if distinct is None else pts[distinct]
     d = sites.shape[0]
     ra, rb = region_rings(region) if d <= ALL_PAIRS_MAX else (_NO_EDGES, _NO_EDGES)
-    if ra.shape[0]:  # a small fleet: cells, moments, centroids and who is in the region, one compiled pass
-        *cells, m, raw, second, has_mass, own, in_region = _small_cvt(
+    if ra.shape[0]:  # a small fleet: cells, moments, centroids and which to project, one compiled pass
+        cells, m, raw, second, has_mass, centroid, projected, any_empty, any_projected = _small_cvt(
             np.ascontiguousarray(sites, dtype=np.float64),
             np.ascontiguousarray(ra),
             np.ascontiguousarray(rb),
             density.mean_array,
             density.sigma_array,
-            d <= PAIRWISE_NEAREST_MAX,
         )
         tess = Tessellation(sites, *cells)
+        if any_empty:
+            _draw_into_region(centroid, sites, has_mass, region)
     else:
         tess = tessellate(sites, region)
         # Each Voronoi edge once, for the cells on both its sides; then the region's own pieces.
@@ -345,22 +387,17 @@ def cvt(points: ArrayLike, region: Region, density: Gaussian) -> CVTResult:
             sites,
             d <= PAIRWISE_NEAREST_MAX,
         )
-        in_region = None
-    centroid = raw.copy()
-    empty_cell = ~has_mass
-    if empty_cell.any():
-        # A point outside the region with no share of it: draw it to the nearest point of the region.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            nearest = shapely.shortest_line(shapely.points(sites[empty_cell]), as_geometry(region))
-        centroid[empty_cell] = shapely.get_coordinates(nearest)[1::2]
-    # A centroid lies in its own cell when it is in the region and its own point is the nearest.
-    if in_region is None:
+        centroid = raw.copy()
+        if not has_mass.all():
+            _draw_into_region(centroid, sites, has_mass, region)
+        # A centroid lies in its own cell when it is in the region and its own point is the nearest.
         in_region = shapely.contains_xy(as_geometry(region), centroid[:, 0], centroid[:, 1])
-    if d > PAIRWISE_NEAREST_MAX:
-        own = nearest_site(sites, raw) == np.arange(d)  # (a cell without mass is never projected)
-    projected = has_mass & ~(in_region & own)
+        if d > PAIRWISE_NEAREST_MAX:
+            own = nearest_site(sites, raw) == np.arange(d)  # (a cell without mass is never projected)
+        projected = has_mass & ~(in_region & own)
+        any_projected = projected.any()
 
-    if projected.any():  # onto the nearest point of the cell: of its boundary, since it is outside
+    if any_projected:  # onto the nearest point of the cell: of its boundary, since it is outside
         centroid[projected] = _nearest_on_cells(tess, np.flatnonzero(projected), centroid[projected])
 
     if distinct is not None:  # coincident points after the first get nothing (module docstring)

@@ -39,7 +39,7 @@ from shapely.geometry.base import BaseGeometry
 ALL_PAIRS_MAX = 24
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # built every tick: a frozen dataclass's __init__ costs twice as much
 class Tessellation:
     """The clipped Voronoi diagram of distinct sites, as oriented boundary segments."""
 

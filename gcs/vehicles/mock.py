@@ -109,6 +109,8 @@ class MockBackend(Backend):
         )
         self.vehicles = {uav.id: MockVehicle(self._fleet, i, uav.id) for i, uav in enumerate(config.uavs)}
         self._row = {uav.id: i for i, uav in enumerate(config.uavs)}
+        self._sent_to: list[str] = []  # the UAVs of the last send_velocities, and their rows
+        self._sent_rows = np.zeros(0, dtype=np.intp)
 
     def telemetry(self) -> FleetTelemetry:
         f = self._fleet
@@ -124,7 +126,10 @@ class MockBackend(Backend):
 
     def send_velocities(self, uavs: Sequence[str], velocities: NDArray[np.float64]) -> None:
         """As each vehicle's send_velocity (its altitude held the same way), for all at once."""
-        self._fleet.send_many(np.array([self._row[uav] for uav in uavs], dtype=np.intp), velocities, HOLD)
+        if self._sent_to != uavs:  # most ticks: the same UAVs as the last
+            self._sent_to = list(uavs)
+            self._sent_rows = np.array([self._row[uav] for uav in uavs], dtype=np.intp)
+        self._fleet.send_many(self._sent_rows, velocities, HOLD)
 
     def usv(self) -> UsvTelemetry:
         return UsvTelemetry(self._usv.position(self._fleet.t), self._usv.velocity.copy())
