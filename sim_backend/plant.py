@@ -288,10 +288,7 @@ class VehiclePlant:
         if rest.any():
             self._apply_due(now, rest)
             k = max(1, substeps)
-            # Plain floats: for the few midpoints of a tick, numpy's per-call cost is most of it.
-            moved = sum(self.wind.at_list([wind_t + (dt / k) * (s + 0.5) for s in range(k)])) * (dt / k)
-            drift = np.array([moved.real, moved.imag])
-            self._ideal_step(dt, drift, rest)
+            self._ideal_step(dt, self.wind.drift(wind_t, dt, k), rest)
         if dynamic.any():
             self._dynamic_steps(now, dt, wind_t, np.flatnonzero(dynamic))
 
@@ -301,12 +298,12 @@ class VehiclePlant:
         for i in np.flatnonzero(rows & (self._queue_len > 0)).tolist():
             _fall_due(i, now, self.setpoint, self._queue_due, self._queue_sp, self._queue_head, self._queue_len)
 
-    def _ideal_step(self, h: float, drift: NDArray[np.float64], rows: NDArray[np.bool_]) -> None:
+    def _ideal_step(self, h: float, drift: tuple[float, float], rows: NDArray[np.bool_]) -> None:
         """One exact step of h seconds for ``rows``; ``drift`` is the wind's displacement over it.
         Compiled (``_ideal_rows``): as numpy, thirty calls on arrays of a few rows were most of
         the mock's time in a fleet whose UAVs take turns on the boat."""
         if _ideal_rows(
-            h, float(drift[0]), float(drift[1]), rows, self.law, self.setpoint, self._max_speed, self._climb_rate,
+            h, drift[0], drift[1], rows, self.law, self.setpoint, self._max_speed, self._climb_rate,
             self._descent_rate, self.cruise, self._tracking, self._track_p, self._track_v, self.target_altitude,
             self.position, self.velocity, self.ground_velocity, self.on_ground, self.touched_down, self.landed,
             self._just_landed,

@@ -179,3 +179,27 @@ def test_setpoints_sent_at_once_are_those_sent_one_by_one():
     np.testing.assert_array_equal(a.velocity, b.velocity)
     assert a.altitude[2] > config.uav_altitude(2) + 0.5 and a.flight[6] != a.flight[0]
     assert one._fleet.plant._queue_due.shape[1] > QUEUE_START
+
+
+def test_the_compiled_wind_drift_is_the_midpoint_sum_of_at_list_bit_for_bit():
+    """``drift`` (compiled) against the complex numbers of ``at_list`` summed and times h, as the
+    plant did it: the same floats, signs of zeros included, for calm, a mission not begun and
+    one under way."""
+    import math
+
+    from sim_backend.disturbance import FromMissionStart, RotatingWind
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        wind = RotatingWind(float(rng.choice([0.0, 5.0, 20.0, rng.uniform(0.0, 30.0)])), float(rng.uniform(-1.0, 1.0)))
+        later = FromMissionStart(wind, float(rng.choice([0.0, math.inf, rng.uniform(0.0, 50.0)])))
+        start, dt, k = (
+            float(rng.uniform(0.0, 100.0)),
+            float(rng.choice([0.02, rng.uniform(0.0, 1.0)])),
+            int(rng.integers(1, 12)),
+        )
+        for source in (wind, later):
+            moved = sum(source.at_list([start + (dt / k) * (s + 0.5) for s in range(k)])) * (dt / k)
+            got = source.drift(start, dt, k)
+            assert got == (moved.real, moved.imag)
+            assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in (moved.real, moved.imag)]
