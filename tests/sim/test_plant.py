@@ -185,9 +185,7 @@ def test_the_compiled_wind_drift_is_the_midpoint_sum_of_at_list_bit_for_bit():
     """``drift`` (compiled) against the complex numbers of ``at_list`` summed and times h, as the
     plant did it: the same floats, signs of zeros included, for calm, a mission not begun and
     one under way."""
-    import math
-
-    from sim_backend.disturbance import FromMissionStart, RotatingWind
+    from sim_backend.disturbance import FromMissionStart
 
     rng = np.random.default_rng(7)
     for _ in range(2000):
