@@ -28,7 +28,7 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from gcs.coverage.voronoi import inside_rings
+from gcs.coverage.voronoi import inside_rings, region_rings
 
 ON_BOUNDARY_M = 1e-6  # a stopping point this close to an edge is on it
 DENSE_SEGMENTS = 2_000  # up to this many boundary segments every UAV looks at all; beyond, a tree
@@ -44,13 +44,10 @@ def fence_polygon(region: BaseGeometry, margin_m: float) -> BaseGeometry:
 
 def boundary_segments(polygon: BaseGeometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Every edge of the polygon's rings (exteriors and holes, of every part) as a -> b, (S, 2)
-    each, oriented with the inside on the left (exteriors anticlockwise, holes clockwise)."""
-    # Part by part: get_rings gives nothing for a MultiPolygon (a flood split in two, a GeoJSON
-    # fence of several parts), which left such a fence without walls.
-    rings = shapely.get_rings(shapely.get_parts(shapely.orient_polygons(polygon)))
-    xy, ring = shapely.get_coordinates(rings, return_index=True)
-    same = ring[1:] == ring[:-1]  # consecutive vertices of one ring: an edge
-    return xy[:-1][same], xy[1:][same]
+    each, oriented with the inside on the left (exteriors anticlockwise, holes clockwise): the
+    region's rings (``region_rings``, part by part: a fence of several parts has walls on all)."""
+    a, b = region_rings(polygon)
+    return np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
 
 
 @dataclass(frozen=True)

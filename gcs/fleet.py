@@ -347,6 +347,7 @@ class FleetManager:
         same = np.abs(self.altitude[:, None] - self.altitude[None, :]) < ALTITUDE_GAP_M
         np.fill_diagonal(same, False)
         self._shared = same.any(axis=1)  # its altitude is another's too: home in a transit layer
+        self._any_shared = bool(self._shared.any())
         self.link_ok = np.ones(n, dtype=bool)
         self._targets = TargetHistory()
         self._repaired = False
@@ -373,6 +374,7 @@ class FleetManager:
         self._nobody = np.zeros(n, dtype=bool)  # read-only: a mask of nobody, shared
         self._nobody.setflags(write=False)
         self._out_of_band = np.zeros(n, dtype=bool)  # outside its altitude band now (said once)
+        self._controlled: tuple[bytes, list[str]] = (b"", [])  # the last tick's controlled rows and their ids
 
     def _say_region(self, t: float, repaired: bool, events: list[Event]) -> bool:
         """An event when the flood polygon has become self-intersecting (split by make_valid), or
@@ -447,25 +449,24 @@ class FleetManager:
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
         home_altitude = tel.altitude
-        if self._shared.any() and self.separation_radius > 0.0:
+        if self._any_shared and self.separation_radius > 0.0:
             held = np.isfinite(self.transit)
             ceiling = self.fence.high if self.fence is not None else None
             first = self._shared.argmax()
             next_layer = transit_layer(int(first), self.altitude, self.transit[held], ceiling)
             home_altitude = np.where(held, np.fmax(tel.altitude, self.transit), tel.altitude)
             home_altitude = np.where(self._shared & ~held, np.maximum(home_altitude, next_layer), home_altitude)
-        statuses = [
-            UavStatus(uav, phase, position, since, soc, altitude)
-            for uav, phase, position, since, soc, altitude in zip(
+        statuses = list(  # (map: a comprehension unpacking zip's tuples costs a third more)
+            map(
+                UavStatus,
                 self.ids,
                 np.where(link_ok, self.phase, DOWN).tolist(),
                 positions,
                 self.since.tolist(),
                 tel.battery.tolist(),
                 home_altitude.tolist(),
-                strict=True,
             )
-        ]
+        )
         decisions = self.scheduler.decide(t, statuses, UsvState(usv, usv_state.velocity))
         for uav in decisions.critical:  # it cannot reach the USV: down where it is, and say so
             row = self.row[uav]
@@ -565,7 +566,8 @@ class FleetManager:
             if LANDING in present
             else self._nobody
         )
-        target = np.full((n, 2), np.nan)
+        target = np.empty((n, 2))
+        target.fill(np.nan)  # (np.full is a Python-level wrapper of these two)
         mass = np.zeros(n)
         cell_a = cell_b = np.zeros((0, 2))
         cell_owner = np.zeros(0, dtype=np.intp)
@@ -584,7 +586,7 @@ class FleetManager:
             cost = result.locational_cost()
         to_usv = returning | landing
         feedforward = None
-        if to_usv.any():
+        if np.count_nonzero(to_usv):  # (not .any(): a C call, where .any() is numpy's Python-level reduction)
             feedforward = np.zeros((n, 2))
             before = self.waypoint[to_usv].copy()
             # Climbing to its transit layer: it holds where it left until it is a layer up, if
@@ -608,7 +610,10 @@ class FleetManager:
 
         command = np.zeros((n, 2))
         controlled = (covering | to_usv).nonzero()[0]
-        ids = [self.ids[row] for row in controlled]
+        rows_key = controlled.tobytes()
+        if rows_key != self._controlled[0]:  # most ticks: the same UAVs as the last
+            self._controlled = (rows_key, [self.ids[row] for row in controlled])
+        ids = self._controlled[1]
         c_dot = self._targets.velocity(ids, target[controlled], positions[controlled], dt)
         if controlled.size:
             e = positions[controlled] - target[controlled]
@@ -636,7 +641,7 @@ class FleetManager:
                 walls = self._guard(
                     command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape
                 )
-            if self.separation_radius > 0.0 and returning.any():
+            if self.separation_radius > 0.0 and np.count_nonzero(returning):
                 up = (tel.flight != LANDED) & link_ok
                 self._homing_apart(command, stop_at, np.flatnonzero(returning), dt, up, tel.altitude, tel.velocity)
             if walls is not None:  # those in transit (not in the buffered cells): the fence alone
@@ -647,7 +652,7 @@ class FleetManager:
                     walled = np.zeros(n, dtype=bool)
                     walled[walls[0]] = True
                     fenced = walled[controlled]
-                    if fenced.any():
+                    if np.count_nonzero(fenced):
                         told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             self.backend.send_velocities(ids, command[controlled])
         for row in np.flatnonzero(landing) if landing is not self._nobody else ():  # the pad, for the hand-over

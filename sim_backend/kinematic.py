@@ -126,7 +126,7 @@ class KinematicFleet:
             return
         plant = self.plant
         law = plant.law
-        if (law == _VELOCITY).all():  # the usual tick: everyone on velocity commands
+        if not np.count_nonzero(law != _VELOCITY):  # the usual tick: everyone on velocity commands
             plant.advance(self.t, dt, self.t, self.substeps)
             self.velocity = plant.ground_velocity[:, :2].copy()
             self._drain(dt, self._airborne, plant.landed)
@@ -154,7 +154,7 @@ class KinematicFleet:
         )
         if landed_aboard or self._pads.holders or self._pads.queue:
             self.on_pad = self._pads.allocate(self.aboard & ~airborne, self.soc, touched_down)
-        elif self.on_pad.any():  # the last one took off
+        elif np.count_nonzero(self.on_pad):  # the last one took off
             self.on_pad = np.zeros_like(self.on_pad)
         swap = self.charge.swap_time_s
         _charge(
