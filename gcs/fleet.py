@@ -362,6 +362,7 @@ class FleetManager:
         with np.errstate(divide="ignore", invalid="ignore"):  # how far each stops from full speed, m
             self._braking = np.where(np.isfinite(self.accel), self.max_speed**2 / (2.0 * self.accel), 0.0)
         self._sent = np.zeros((n, self.tail.shape[1], 2))  # the setpoints sent, newest first
+        self._stops_at_once = not np.count_nonzero(self.tail)  # the ideal vehicle: nothing of a setpoint is left
         # The velocity response's pulse g_m = tail_(m-1) - tail_m (tail_(-1) = 1), per UAV: fixed.
         self._pulse = (
             np.concatenate([np.ones((n, 1)), self.tail], axis=1) - np.concatenate([self.tail, np.zeros((n, 1))], axis=1)
@@ -636,7 +637,12 @@ class FleetManager:
             walls = None
             sep = self.separation_radius > 0.0 and cover_rows.size > 0
             # Where each would stop if told to now: the separation's and the fence's reference.
-            stop_at = positions + pending(self.tail, self._sent, dt) if sep or fence_shape is not None else positions
+            if not (sep or fence_shape is not None):
+                stop_at = positions
+            elif self._stops_at_once:  # nothing sent is still to come: it stops where it is
+                stop_at = positions.copy()
+            else:
+                stop_at = positions + pending(self.tail, self._sent, dt)
             if sep or fence_shape is not None:
                 walls = self._guard(
                     command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape
@@ -712,6 +718,8 @@ class FleetManager:
 
     def _predicted_velocity_all(self) -> NDArray[np.float64]:
         """_predicted_velocity of every row (n, 2)."""
+        if self._stops_at_once:  # g = [1]: it flies the last setpoint
+            return self._sent[:, 0, :].copy()
         return (self._pulse @ self._sent)[:, 0, :]
 
     def _predicted_velocity(self, rows: NDArray[np.intp]) -> NDArray[np.float64]:
