@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from gcs.battery import Phase, Scheduler, UavStatus, UsvState, intercept
+from gcs.battery import Decisions, Phase, Scheduler, UavStatus, UsvState, intercept
 from gcs.config import FleetConfig
 from gcs.control import CentroidMotion, Controller
 from gcs.control.response import pending
@@ -449,26 +449,30 @@ class FleetManager:
 
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
-        home_altitude = tel.altitude
-        if self._any_shared and self.separation_radius > 0.0:
-            held = np.isfinite(self.transit)
-            ceiling = self.fence.high if self.fence is not None else None
-            first = self._shared.argmax()
-            next_layer = transit_layer(int(first), self.altitude, self.transit[held], ceiling)
-            home_altitude = np.where(held, np.fmax(tel.altitude, self.transit), tel.altitude)
-            home_altitude = np.where(self._shared & ~held, np.maximum(home_altitude, next_layer), home_altitude)
-        statuses = list(  # (map: a comprehension unpacking zip's tuples costs a third more)
-            map(
-                UavStatus,
-                self.ids,
-                np.where(link_ok, self.phase, DOWN).tolist(),
-                positions,
-                self.since.tolist(),
-                tel.battery.tolist(),
-                home_altitude.tolist(),
+        seen = np.where(link_ok, self.phase, DOWN).tolist()
+        if self.scheduler.idle(t, set(seen)):  # nothing it could decide now (most ticks of a schedule)
+            decisions = Decisions()
+        else:
+            home_altitude = tel.altitude
+            if self._any_shared and self.separation_radius > 0.0:
+                held = np.isfinite(self.transit)
+                ceiling = self.fence.high if self.fence is not None else None
+                first = self._shared.argmax()
+                next_layer = transit_layer(int(first), self.altitude, self.transit[held], ceiling)
+                home_altitude = np.where(held, np.fmax(tel.altitude, self.transit), tel.altitude)
+                home_altitude = np.where(self._shared & ~held, np.maximum(home_altitude, next_layer), home_altitude)
+            statuses = list(  # (map: a comprehension unpacking zip's tuples costs a third more)
+                map(
+                    UavStatus,
+                    self.ids,
+                    seen,
+                    positions,
+                    self.since.tolist(),
+                    tel.battery.tolist(),
+                    home_altitude.tolist(),
+                )
             )
-        )
-        decisions = self.scheduler.decide(t, statuses, UsvState(usv, usv_state.velocity))
+            decisions = self.scheduler.decide(t, statuses, UsvState(usv, usv_state.velocity))
         for uav in decisions.critical:  # it cannot reach the USV: down where it is, and say so
             row = self.row[uav]
             vehicles[uav].land_here()

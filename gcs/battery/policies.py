@@ -96,6 +96,12 @@ class Scheduler:
         self.plan = plan
         self.warnings: list[str] = []  # what the fleet file asks that this policy cannot do
 
+    def idle(self, t: float, phases: set[int]) -> bool:
+        """Whether ``decide`` at t would decide nothing, whatever the UAVs' positions and charges,
+        when the UAVs are in ``phases`` (Phase codes; a UAV not heard is DOWN): the fleet manager
+        then skips it. Never, unless a policy knows better."""
+        return False
+
     def decide(self, t: float, fleet: Sequence[UavStatus], usv: UsvState) -> Decisions:
         why: dict[str, str] = {}
         leave = self.departures(t, fleet, usv, why)
@@ -161,6 +167,13 @@ class ScheduleScheduler(Scheduler):
         self._events = sorted(schedule, key=lambda ev: ev.at)  # type: ignore[attr-defined]
         self._next = 0
         self._returns_owed = 0
+
+    def idle(self, t: float, phases: set[int]) -> bool:
+        """No scripted event due, no charge to end (returns owed, and a UAV charging), nobody
+        ready to launch or waiting to land; and nobody is ever critical."""
+        due = self._next < len(self._events) and self._events[self._next].at <= t + 1e-9
+        ending = bool(self._returns_owed) and Phase.CHARGING in phases
+        return not due and not ending and Phase.READY not in phases and Phase.WAITING not in phases
 
     def departures(self, t: float, fleet: Sequence[UavStatus], usv: UsvState, why: dict[str, str]) -> list[str]:
         leave: list[str] = []

@@ -144,3 +144,39 @@ def test_naive_leaves_at_a_fixed_threshold_and_flies_to_the_boat_as_it_is():
     assert not scheduler.aim_at_intercept
     decisions = scheduler.decide(0.0, [uav(1, 0.31), uav(2, 0.3), uav(3, 0.29)], USV)
     assert decisions.leave == ["uav2", "uav3"]  # all at once: no staggering
+
+
+def test_the_schedule_is_idle_only_when_deciding_would_decide_nothing():
+    """Random schedules and fleets, tick after tick: whenever ``idle`` says so, ``decide`` (on a
+    copy, in the same state) decides nothing and moves the schedule on by nothing; the fleet
+    manager skips it then."""
+    import copy
+
+    from gcs.battery import ScheduleScheduler
+    from gcs.config import ScheduledEvent
+
+    rng = np.random.default_rng(11)
+    idle_seen = busy_seen = 0
+    for _ in range(60):
+        events = []
+        for _ in range(int(rng.integers(1, 5))):
+            at = float(rng.uniform(0.0, 10.0))
+            if rng.random() < 0.5:
+                events.append(ScheduledEvent(at=at, leave=int(rng.integers(1, 3))))
+            else:
+                events.append(ScheduledEvent.model_validate({"at": at, "return": int(rng.integers(1, 3))}))
+        scheduler = ScheduleScheduler(events, PLAN)
+        for k in range(40):
+            t = 0.25 * k
+            fleet = [uav(i, 1.0, Phase(int(rng.choice([0, 0, 0, 1, 2, 3, 4, 5, 7]))), since=float(i)) for i in range(6)]
+            phases = {u.phase for u in fleet}
+            if scheduler.idle(t, phases):
+                idle_seen += 1
+                trial = copy.deepcopy(scheduler)
+                decided = trial.decide(t, fleet, USV)
+                assert (decided.leave, decided.land, decided.charged, decided.launch, decided.critical) == ([],) * 5
+                assert (trial._next, trial._returns_owed) == (scheduler._next, scheduler._returns_owed)
+            else:
+                busy_seen += 1
+            scheduler.decide(t, fleet, USV)
+    assert idle_seen > 100 and busy_seen > 100  # both sides were tried
