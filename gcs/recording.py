@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
 from gcs.battery import Phase
-from gcs.coverage.voronoi import as_geometry
+from gcs.coverage.voronoi import Outline, Region, as_geometry
 from gcs.fleet import Event, TickRecord
 
 APPLICATION_ID = "gcs"
@@ -125,6 +125,20 @@ def segments_columns(
         np.concatenate(owners).astype(np.uint16) if len(owners) else np.zeros(0, np.uint16), type=_CLASS_ID_TYPE
     )
     return [_strips(coords, offsets, counts), _arrow_column(rr.LineStrips2D.descriptor_class_ids(), ids, counts)]
+
+
+def region_column(regions: Sequence[Region]) -> rr.ComponentColumn:
+    """The map/region column: each tick's rings. Outlines given by the vertices of their one
+    ring (a moving flood's, gcs.coverage.region) give them straight, closed as their polygon's
+    ring is, without building the polygon (which cost the writer a fifth of its time)."""
+    rings = [r.vertices if isinstance(r, Outline) else None for r in regions]
+    if not rings or any(ring is None for ring in rings) or len({ring.shape for ring in rings}) != 1:
+        return strips_column([[as_geometry(r)] for r in regions])
+    stacked = np.stack(rings)  # (rows, V, 2)
+    closed = np.concatenate([stacked, stacked[:, :1]], axis=1)
+    per_ring = closed.shape[1]
+    offsets = (np.arange(len(rings) + 1) * per_ring).astype(np.int32)
+    return _strips(closed.reshape(-1, 2).astype(np.float32), offsets, np.ones(len(rings), dtype=np.intp))
 
 
 def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
@@ -420,8 +434,7 @@ class Recorder:
         rows = len(records)
         uav_index = np.arange(n)
 
-        regions = strips_column([[as_geometry(r.region)] for r in records])
-        rec.send_columns("map/region", indexes=times, columns=[regions])
+        rec.send_columns("map/region", indexes=times, columns=[region_column([r.region for r in records])])
         rec.send_columns(
             "map/cells",
             indexes=times,

@@ -82,6 +82,11 @@ class Outline:
         return cls(np.ascontiguousarray(ra), np.ascontiguousarray(rb), polygon=region)
 
     @property
+    def vertices(self) -> NDArray[np.float64] | None:
+        """The vertices of its one ring (V, 2; not closed), if it was given by them."""
+        return self._vertices
+
+    @property
     def polygon(self) -> BaseGeometry:
         if self._polygon is None:
             self._polygon = shapely.polygons(self._vertices)
