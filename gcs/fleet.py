@@ -484,7 +484,8 @@ class FleetManager:
         # separation, of the altitudes it will pass through. The others hold (waiting at their
         # altitudes, or ready on the deck) and are cleared again on a later tick.
         keep = self.separation_radius > 0.0
-        up = (tel.flight != LANDED) & link_ok
+        heard_up = (tel.flight != LANDED) & link_ok  # in the air and heard (read only: the guards' view)
+        up = heard_up.copy()  # and who is in the way of the next launch (grows as they are told to go)
         landing_now = LANDING in set(self.phase.tolist()) and bool(((self.phase == LANDING) & link_ok).any())
         # Launches go before the next landing: a charged UAV climbs off the deck in a few seconds,
         # while UAVs waiting to land hold at their altitudes; the other way round, landings one
@@ -649,11 +650,12 @@ class FleetManager:
                 stop_at = positions + pending(self.tail, self._sent, dt)
             if sep or fence_shape is not None:
                 walls = self._guard(
-                    command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape
-                )
+                    command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape,
+                    heard_up,
+                )  # fmt: skip
             if self.separation_radius > 0.0 and np.count_nonzero(returning):
-                up = (tel.flight != LANDED) & link_ok
-                self._homing_apart(command, stop_at, np.flatnonzero(returning), dt, up, tel.altitude, tel.velocity)
+                homing = np.flatnonzero(returning)
+                self._homing_apart(command, stop_at, homing, dt, heard_up, tel.altitude, tel.velocity)
             if walls is not None:  # those in transit (not in the buffered cells): the fence alone
                 transit = controlled[~covering[controlled]] if self.separation_radius > 0.0 else controlled
                 self._hold_to_fence(command, positions, transit, dt, tel.velocity, walls)
@@ -671,11 +673,10 @@ class FleetManager:
         if self._sent.shape[1] > 1:  # newest first: one shift, in place (an ideal vehicle keeps one)
             self._sent[:, 1:] = self._sent[:, :-1].copy()
         self._sent[:, 0] = command
-        up_now = tel.flight != LANDED  # airborne: up, and heard (a UAV not heard is not counted in the air)
         fence_on = self.fence is not None and fence_shape is not None
         dense = fence_on and fence_shape.tree is None and fence_shape.a.shape[0] > 0
         # A large fence (a tree of segments) is measured by GEOS; a small one in _tick_outcome.
-        given = np.zeros(n) if not fence_on or dense else fence_outside(positions, fence_shape, tel.link_ok & up_now)
+        given = np.zeros(n) if not fence_on or dense else fence_outside(positions, fence_shape, heard_up)
         ra, rb = region_rings(region)
         airborne, error, mass_seen, inside, fence_out, band_out, crossed, first, second, apart = _tick_outcome(
             positions, tel.altitude, tel.flight, tel.link_ok, self.phase, covering, target, mass,
@@ -785,10 +786,12 @@ class FleetManager:
         tel: FleetTelemetry,
         usv: UsvTelemetry,
         fence: FenceShape | None,
+        airborne: NDArray[np.bool_],
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None:
         """The fence's walls at the controlled rows' stopping points, and the covering rows'
         commands held (in place) to their buffered cells and those walls, in one compiled pass
         (``_guarded_commands``). Returns the walls as rows of the fleet (None: no fence).
+        ``airborne``: who is in the air and heard.
 
         The buffered cells are built on the UAVs' stopping points (gcs.separation). A UAV landing
         is kept clear of as the pad (``usv``) grown by how far it has strayed from it lately
@@ -810,7 +813,7 @@ class FleetManager:
             cover_rows,
             controlled,
             self.phase,
-            (tel.flight != LANDED) & tel.link_ok,
+            airborne,
             tel.altitude,
             self.altitude,
             self.caught_up,

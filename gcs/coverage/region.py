@@ -121,15 +121,35 @@ def ring_edges(vertices: NDArray[np.float64], ccw: bool) -> tuple[NDArray[np.flo
     return a, b
 
 
+@numba.njit(cache=True, nogil=True)
+def _simple_ring(vertices: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """simple_ring_area, and if it is not 0 the ring's edges counter-clockwise (ring_edges)."""
+    area = simple_ring_area(vertices)
+    if area == 0.0:
+        return area, np.empty((0, 2)), np.empty((0, 2))
+    a, b = ring_edges(vertices, area > 0.0)
+    return area, a, b
+
+
+@numba.njit(cache=True, nogil=True)
+def _ring_at(vertices, offset, velocity, tau):  # fmt: skip
+    """vertices + offset + velocity tau, elementwise in that order (MovingPolygon.vertices_at)."""
+    out = np.empty(vertices.shape)
+    for i in range(vertices.shape[0]):
+        for axis in range(2):
+            out[i, axis] = vertices[i, axis] + offset[i, axis] + velocity[i, axis] * tau
+    return out
+
+
 def outline_of_ring(vertices: NDArray[np.float64]) -> tuple[Region, bool]:
     """The region of one ring of vertices (V, 2; not closed), valid, and whether it needed repair
     (``repair``). A ring plainly simple skips GEOS altogether: an ``Outline`` of its edges, whose
     polygon is built if something asks for it; else GEOS checks it, and repairs it if need be."""
     if vertices.shape[0] <= SIMPLE_TEST_MAX:
         ring = np.ascontiguousarray(vertices, dtype=np.float64)
-        area = simple_ring_area(ring)
+        area, a, b = _simple_ring(ring)
         if area != 0.0:
-            return Outline(*ring_edges(ring, area > 0.0), vertices=ring), False
+            return Outline(a, b, vertices=ring), False
     return repair(shapely.polygons(vertices))
 
 
@@ -213,7 +233,8 @@ class MovingPolygon:
 
     def outline_at(self, t: float) -> tuple[Region, bool]:
         """``polygon_at``, the polygon built only when asked for if D(t) is plainly simple."""
-        return outline_of_ring(self.vertices_at(t))
+        k, tau = self._segment(t)
+        return outline_of_ring(_ring_at(self.vertices, self._offsets[k], self.velocities[k], tau))
 
     def boundary_velocity_at(self, t: float) -> BoundaryVelocity:
         """The velocity of the outline's points at t (linear along each edge, as the vertices move)."""

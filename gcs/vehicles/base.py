@@ -39,7 +39,7 @@ class UavTelemetry(NamedTuple):
     mode: str = ""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # every tick: a frozen dataclass's __init__ costs twice as much; never changed
 class FleetTelemetry:
     """Every vehicle's latest report at once, one row per vehicle in fleet-file order."""
 
@@ -64,7 +64,7 @@ class FleetTelemetry:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # every tick, as FleetTelemetry
 class UsvTelemetry:
     position: NDArray[np.float64]  # (2,) ENU m: the density's centre and the landing pad
     velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
