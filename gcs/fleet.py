@@ -173,7 +173,8 @@ def _phase_moves(
     each landing UAV's ``swing`` (its offset from the pad, the larger of now and the last one
     times ``decay``; 0 for the others) and RETURNING UAVs at the boat (``caught_up``, within
     ``land_radius``, flying: WAITING). ``phase`` and ``since`` are updated in place; returns the
-    log: (row, what, the phase it left) per move."""
+    log: (row, what, the phase it left) per move; and the phases the scheduler sees the UAVs in
+    now (a UAV not heard is DOWN), as a bit mask."""
     n = phase.shape[0]
     log = np.empty((4 * n + 1, 3), np.int64)
     count = 0
@@ -207,7 +208,10 @@ def _phase_moves(
             phase[i], since[i] = WAITING, t
             log[count, 0], log[count, 1], log[count, 2] = i, MOVE_AT_BOAT, RETURNING
             count += 1
-    return log[:count]
+    seen = 0
+    for i in range(n):
+        seen |= 1 << (phase[i] if link_ok[i] else DOWN)
+    return log[:count], seen
 
 
 @numba.njit(cache=True, nogil=True)
@@ -246,6 +250,17 @@ def _tick_outcome(
     else:
         first, second, apart = np.empty(0, np.intp), np.empty(0, np.intp), np.empty(0)
     return airborne, error, mass_seen, inside, fence_out, band_out, crossed, first, second, apart
+
+
+_PHASE_SETS: dict[int, frozenset[int]] = {}
+
+
+def _phase_set(mask: int) -> frozenset[int]:
+    """The Phase codes of a bit mask (kept: a fleet meets few)."""
+    phases = _PHASE_SETS.get(mask)
+    if phases is None:
+        phases = _PHASE_SETS[mask] = frozenset(p for p in range(len(Phase)) if mask >> p & 1)
+    return phases
 
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
@@ -336,6 +351,7 @@ class FleetManager:
         self.row = {uav: i for i, uav in enumerate(self.ids)}
         n = len(self.ids)
         self.sigma = np.array(config.density.sigma, dtype=float)
+        self._density = Gaussian((0.0, 0.0), self.sigma)  # eq. (17), moved to the USV each tick
         self.max_speed = np.array([config.uav_max_speed(i) for i in range(n)])
         self.altitude = np.array([config.uav_altitude(i) for i in range(n)])
         self.phase = np.full(n, -1)  # Phase codes; -1 until the first tick has seen the fleet
@@ -418,7 +434,7 @@ class FleetManager:
         # more, whatever it was doing: ready to be launched again if it was covering, else
         # waiting where it is, as if charging, for the schedule. One on its way home at the boat
         # waits for a pad (or holds near it).
-        moves = _phase_moves(
+        moves, seen_mask = _phase_moves(
             self.phase, self.since, tel.flight, link_ok, self.link_ok, t, self.config.transit.landing_timeout_s,
             positions, usv, self.swing, float(np.exp(-dt / SWING_MEMORY_S)), self.caught_up,
             self.config.transit.land_radius,
@@ -449,10 +465,10 @@ class FleetManager:
 
         # A UAV not heard is nobody's to send home or launch: the scheduler sees it as out. Each is
         # seen at the altitude it would land from: a UAV of a shared layer flies home above it.
-        seen = np.where(link_ok, self.phase, DOWN).tolist()
-        if self.scheduler.idle(t, set(seen)):  # nothing it could decide now (most ticks of a schedule)
+        if self.scheduler.idle(t, _phase_set(seen_mask)):  # nothing it could decide now (most ticks of a schedule)
             decisions = Decisions()
         else:
+            seen = np.where(link_ok, self.phase, DOWN).tolist()
             home_altitude = tel.altitude
             if self._any_shared and self.separation_radius > 0.0:
                 held = np.isfinite(self.transit)
@@ -581,7 +597,7 @@ class FleetManager:
         cover_rows = covering.nonzero()[0]
         if cover_rows.size:
             cvt_started = time.perf_counter()
-            result = cvt(positions[cover_rows], region, Gaussian(usv, self.sigma))
+            result = cvt(positions[cover_rows], region, self._density.centred_at(usv))
             cvt_s = time.perf_counter() - cvt_started
             self.last_cvt = result
             target[cover_rows] = result.centroid

@@ -138,9 +138,10 @@ class KinematicFleet:
         plant.advance(self.t, dt, self.t, self.substeps)
         # Landed aboard: it rides on the boat; the rest sit, or land, where they are.
         plant.ride_deck(self.aboard, self.usv.position(t_end))
-        done = (law == Law.CLIMB) & (plant.position[:, 2] >= plant.target_altitude - 1e-9)
-        for i in np.flatnonzero(done):
-            plant.set_law(int(i), Law.VELOCITY)
+        climbing = law == _CLIMB
+        if np.count_nonzero(climbing):  # (most of these ticks a UAV charges, none climbs)
+            for i in np.flatnonzero(climbing & (plant.position[:, 2] >= plant.target_altitude - 1e-9)):
+                plant.set_law(int(i), Law.VELOCITY)
         self._sync()
         self.velocity = (plant.position[:, :2] - before) / dt
         self._drain(dt, self.phase != LANDED, plant.landed)

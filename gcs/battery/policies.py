@@ -17,6 +17,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -96,7 +97,7 @@ class Scheduler:
         self.plan = plan
         self.warnings: list[str] = []  # what the fleet file asks that this policy cannot do
 
-    def idle(self, t: float, phases: set[int]) -> bool:
+    def idle(self, t: float, phases: AbstractSet[int]) -> bool:
         """Whether ``decide`` at t would decide nothing, whatever the UAVs' positions and charges,
         when the UAVs are in ``phases`` (Phase codes; a UAV not heard is DOWN): the fleet manager
         then skips it. Never, unless a policy knows better."""
@@ -168,7 +169,7 @@ class ScheduleScheduler(Scheduler):
         self._next = 0
         self._returns_owed = 0
 
-    def idle(self, t: float, phases: set[int]) -> bool:
+    def idle(self, t: float, phases: AbstractSet[int]) -> bool:
         """No scripted event due, no charge to end (returns owed, and a UAV charging), nobody
         ready to launch or waiting to land; and nobody is ever critical."""
         due = self._next < len(self._events) and self._events[self._next].at <= t + 1e-9

@@ -33,6 +33,17 @@ class Gaussian:
         self.mean_array: NDArray[np.float64] = np.array(self.mean)
         self.sigma_array: NDArray[np.float64] = np.array(self.sigma)
 
+    def centred_at(self, mean: NDArray[np.float64]) -> Gaussian:
+        """The same density centred at ``mean`` (2,): its sigma was checked when it was built
+        (the fleet manager moves it to the USV every tick)."""
+        mx, my = float(mean[0]), float(mean[1])
+        if not (math.isfinite(mx) and math.isfinite(my)):
+            raise ValueError(f"Gaussian mean must be finite, got {[mx, my]}")
+        moved = Gaussian.__new__(Gaussian)
+        moved.mean, moved.sigma, moved.sigma_array = (mx, my), self.sigma, self.sigma_array
+        moved.mean_array = np.array(moved.mean)
+        return moved
+
     def __repr__(self) -> str:
         return f"Gaussian(mean={self.mean}, sigma={self.sigma})"
 
