@@ -34,7 +34,7 @@ from gcs.vehicles.base import Backend, FleetTelemetry, Flight, UsvTelemetry
 
 # Plain ints for the hot path: an enum member lookup costs as much as the comparison itself.
 COVERING, RETURNING, WAITING, LANDING, CHARGING, READY, LAUNCHING, DOWN = (int(p) for p in Phase)
-FLYING, LANDED = int(Flight.FLYING), int(Flight.LANDED)
+FLYING, LANDED, DESCENDING = int(Flight.FLYING), int(Flight.LANDED), int(Flight.LANDING)
 _PHASE_TABLES: dict[tuple[int, ...], NDArray[np.bool_]] = {}
 
 
@@ -215,6 +215,38 @@ def _phase_moves(
 
 
 @numba.njit(cache=True, nogil=True)
+def _who_is_controlled(phase, flight, link_ok):  # fmt: skip
+    """Who the tick controls, in one compiled pass (a dozen numpy calls on a few rows were a
+    twentieth of the tick): covering (flying, heard, COVERING), homing (flying, heard, RETURNING
+    or WAITING), landing (heard, LANDING, and its autopilot landing), the covering rows and the
+    controlled ones (covering, homing or landing), how many are homing and landing; and the
+    tick's arrays to fill: targets (NaN), masses and commands (0)."""
+    n = phase.shape[0]
+    covering, homing, landing = np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    cover_count = controlled_count = homing_count = landing_count = 0
+    for i in range(n):
+        flying = flight[i] == FLYING and link_ok[i]
+        covering[i] = flying and phase[i] == COVERING
+        homing[i] = flying and (phase[i] == RETURNING or phase[i] == WAITING)
+        landing[i] = link_ok[i] and phase[i] == LANDING and flight[i] == DESCENDING
+        cover_count += covering[i]
+        homing_count += homing[i]
+        landing_count += landing[i]
+        controlled_count += covering[i] or homing[i] or landing[i]
+    cover_rows, controlled = np.empty(cover_count, np.intp), np.empty(controlled_count, np.intp)
+    c = k = 0
+    for i in range(n):
+        if covering[i]:
+            cover_rows[c] = i
+            c += 1
+        if covering[i] or homing[i] or landing[i]:
+            controlled[k] = i
+            k += 1
+    target, mass, command = np.full((n, 2), np.nan), np.zeros(n), np.zeros((n, 2))
+    return covering, homing, landing, cover_rows, controlled, homing_count, landing_count, target, mass, command
+
+
+@numba.njit(cache=True, nogil=True)
 def _tick_outcome(
     positions, altitude, flight, link_ok, phase, covering, target, mass, ra, rb, fence_a, fence_b, fence_out,
     low, high, within_m, layer_m, was_outside, was_out_of_band,
@@ -266,7 +298,6 @@ def _phase_set(mask: int) -> frozenset[int]:
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 _NO_POINTS = np.zeros((0, 2))
 _NO_WALLS = (_NO_ROWS, _NO_POINTS, np.zeros(0))
-_HOMING = frozenset((RETURNING, WAITING))
 SEPARATION_MARGIN_M = 0.25  # the buffered cells' radius over half the separation
 # Stopping points are held this far inside the fence: what a tick misses of a drift that changes
 # within it (the paper's 20 m/s disturbance turns at 63 m/s^2 and took the ideal vehicle 0.3 m out).
@@ -388,8 +419,6 @@ class FleetManager:
         self.fence = fence
         self._outside = np.zeros(n, dtype=bool)  # outside the fence's polygon now (said once)
         self._transit_held = False  # some UAV holds a transit layer (transit is not all NaN)
-        self._nobody = np.zeros(n, dtype=bool)  # read-only: a mask of nobody, shared
-        self._nobody.setflags(write=False)
         self._out_of_band = np.zeros(n, dtype=bool)  # outside its altitude band now (said once)
         self._controlled: tuple[bytes, list[str]] = (b"", [])  # the last tick's controlled rows and their ids
 
@@ -414,14 +443,12 @@ class FleetManager:
         usv_state = self.backend.usv()
         usv = usv_state.position
         positions = tel.position
-        flying = tel.flight == FLYING
         if self.phase[0] < 0:  # first tick: whoever is in the air covers, the rest wait on the pad
-            self.phase[:] = np.where(flying, COVERING, CHARGING)
+            self.phase[:] = np.where(tel.flight == FLYING, COVERING, CHARGING)
 
         for uav, kind, detail in self.backend.drain_events():  # what the autopilots said
             events.append(Event(t, uav, kind, detail))
         link_ok = tel.link_ok
-        flying &= link_ok
 
         region, repaired = self.region.outline_at(t)
         fence_shape = self.fence.shape_at(region, t) if self.fence is not None else None
@@ -537,7 +564,7 @@ class FleetManager:
         if cleared and keep:
             # The lowest of those holding or on their way goes first: none descends through another.
             # Of those in one layer (one altitude for several), the one nearest the boat.
-            homing = np.flatnonzero(in_phases(self.phase, WAITING, RETURNING) & flying)
+            homing = np.flatnonzero(in_phases(self.phase, WAITING, RETURNING) & (tel.flight == FLYING) & link_ok)
             lowest = -1
             if homing.size:
                 layer = homing[tel.altitude[homing] < tel.altitude[homing].min() + ALTITUDE_GAP_M]
@@ -577,24 +604,13 @@ class FleetManager:
                     why = f"{why}; home at {layer:.0f} m" if why else f"home at {layer:.0f} m"
             events.append(Event(t, uav, "leave", why))
 
-        covering = flying & (self.phase == COVERING)
         n = len(self.ids)
-        present = set(self.phase.tolist())
-        returning = (
-            flying & ((self.phase == RETURNING) | (self.phase == WAITING)) if present & _HOMING else self._nobody
+        covering, returning, landing, cover_rows, controlled, homing_count, landing_count, target, mass, command = (
+            _who_is_controlled(self.phase, tel.flight, link_ok)
         )
-        landing = (
-            link_ok & (self.phase == LANDING) & (tel.flight == int(Flight.LANDING))
-            if LANDING in present
-            else self._nobody
-        )
-        target = np.empty((n, 2))
-        target.fill(np.nan)  # (np.full is a Python-level wrapper of these two)
-        mass = np.zeros(n)
         cell_a = cell_b = np.zeros((0, 2))
         cell_owner = np.zeros(0, dtype=np.intp)
         cost = 0.0
-        cover_rows = covering.nonzero()[0]
         if cover_rows.size:
             cvt_started = time.perf_counter()
             result = cvt(positions[cover_rows], region, self._density.centred_at(usv))
@@ -608,7 +624,7 @@ class FleetManager:
             cost = result.locational_cost()
         to_usv = returning | landing
         feedforward = None
-        if np.count_nonzero(to_usv):  # (not .any(): a C call, where .any() is numpy's Python-level reduction)
+        if homing_count or landing_count:
             feedforward = np.zeros((n, 2))
             before = self.waypoint[to_usv].copy()
             # Climbing to its transit layer: it holds where it left until it is a layer up, if
@@ -630,8 +646,6 @@ class FleetManager:
             # The waypoint's own velocity is known: fed forward, the UAV follows it without lag.
             feedforward[to_usv] = (self.waypoint[to_usv] - before) / dt
 
-        command = np.zeros((n, 2))
-        controlled = (covering | to_usv).nonzero()[0]
         rows_key = controlled.tobytes()
         if rows_key != self._controlled[0]:  # most ticks: the same UAVs as the last
             self._controlled = (rows_key, [self.ids[row] for row in controlled])
@@ -669,7 +683,7 @@ class FleetManager:
                     command, stop_at, controlled, cover_rows if sep else _NO_ROWS, dt, tel, usv_state, fence_shape,
                     heard_up,
                 )  # fmt: skip
-            if self.separation_radius > 0.0 and np.count_nonzero(returning):
+            if self.separation_radius > 0.0 and homing_count:
                 homing = np.flatnonzero(returning)
                 self._homing_apart(command, stop_at, homing, dt, heard_up, tel.altitude, tel.velocity)
             if walls is not None:  # those in transit (not in the buffered cells): the fence alone
@@ -683,7 +697,7 @@ class FleetManager:
                     if np.count_nonzero(fenced):
                         told([uav for uav, hit in zip(ids, fenced, strict=True) if hit], command[controlled[fenced]])
             self.backend.send_velocities(ids, command[controlled])
-        for row in np.flatnonzero(landing) if landing is not self._nobody else ():  # the pad, for the hand-over
+        for row in np.flatnonzero(landing) if landing_count else ():  # the pad, for the hand-over
             vehicles[self.ids[row]].track_pad(positions[row] - usv, tel.velocity[row] - usv_state.velocity)
 
         if self._sent.shape[1] > 1:  # newest first: one shift, in place (an ideal vehicle keeps one)
