@@ -173,8 +173,8 @@ def _phase_moves(
     each landing UAV's ``swing`` (its offset from the pad, the larger of now and the last one
     times ``decay``; 0 for the others) and RETURNING UAVs at the boat (``caught_up``, within
     ``land_radius``, flying: WAITING). ``phase`` and ``since`` are updated in place; returns the
-    log: (row, what, the phase it left) per move; and the phases the scheduler sees the UAVs in
-    now (a UAV not heard is DOWN), as a bit mask."""
+    log: (row, what, the phase it left) per move; the phases the scheduler sees the UAVs in now
+    (a UAV not heard is DOWN), as a bit mask; and who is in the air and heard."""
     n = phase.shape[0]
     log = np.empty((4 * n + 1, 3), np.int64)
     count = 0
@@ -209,9 +209,11 @@ def _phase_moves(
             log[count, 0], log[count, 1], log[count, 2] = i, MOVE_AT_BOAT, RETURNING
             count += 1
     seen = 0
+    heard_up = np.empty(n, np.bool_)
     for i in range(n):
         seen |= 1 << (phase[i] if link_ok[i] else DOWN)
-    return log[:count], seen
+        heard_up[i] = flight[i] != LANDED and link_ok[i]
+    return log[:count], seen, heard_up
 
 
 @numba.njit(cache=True, nogil=True)
@@ -219,16 +221,19 @@ def _who_is_controlled(phase, flight, link_ok):  # fmt: skip
     """Who the tick controls, in one compiled pass (a dozen numpy calls on a few rows were a
     twentieth of the tick): covering (flying, heard, COVERING), homing (flying, heard, RETURNING
     or WAITING), landing (heard, LANDING, and its autopilot landing), the covering rows and the
-    controlled ones (covering, homing or landing), how many are homing and landing; and the
+    controlled ones (covering, or on their way to the USV: homing or landing), how many are homing
+    and landing; and the
     tick's arrays to fill: targets (NaN), masses and commands (0)."""
     n = phase.shape[0]
-    covering, homing, landing = np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    covering, homing = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    landing, to_usv = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
     cover_count = controlled_count = homing_count = landing_count = 0
     for i in range(n):
         flying = flight[i] == FLYING and link_ok[i]
         covering[i] = flying and phase[i] == COVERING
         homing[i] = flying and (phase[i] == RETURNING or phase[i] == WAITING)
         landing[i] = link_ok[i] and phase[i] == LANDING and flight[i] == DESCENDING
+        to_usv[i] = homing[i] or landing[i]
         cover_count += covering[i]
         homing_count += homing[i]
         landing_count += landing[i]
@@ -243,7 +248,7 @@ def _who_is_controlled(phase, flight, link_ok):  # fmt: skip
             controlled[k] = i
             k += 1
     target, mass, command = np.full((n, 2), np.nan), np.zeros(n), np.zeros((n, 2))
-    return covering, homing, landing, cover_rows, controlled, homing_count, landing_count, target, mass, command
+    return covering, homing, landing, to_usv, cover_rows, controlled, homing_count, landing_count, target, mass, command
 
 
 @numba.njit(cache=True, nogil=True)
@@ -461,7 +466,7 @@ class FleetManager:
         # more, whatever it was doing: ready to be launched again if it was covering, else
         # waiting where it is, as if charging, for the schedule. One on its way home at the boat
         # waits for a pad (or holds near it).
-        moves, seen_mask = _phase_moves(
+        moves, seen_mask, heard_up = _phase_moves(
             self.phase, self.since, tel.flight, link_ok, self.link_ok, t, self.config.transit.landing_timeout_s,
             positions, usv, self.swing, float(np.exp(-dt / SWING_MEMORY_S)), self.caught_up,
             self.config.transit.land_radius,
@@ -527,9 +532,9 @@ class FleetManager:
         # separation, of the altitudes it will pass through. The others hold (waiting at their
         # altitudes, or ready on the deck) and are cleared again on a later tick.
         keep = self.separation_radius > 0.0
-        heard_up = (tel.flight != LANDED) & link_ok  # in the air and heard (read only: the guards' view)
+        # heard_up: in the air and heard (read only: the guards' view)
         up = heard_up.copy()  # and who is in the way of the next launch (grows as they are told to go)
-        landing_now = LANDING in set(self.phase.tolist()) and bool(((self.phase == LANDING) & link_ok).any())
+        landing_now = bool(seen_mask >> LANDING & 1)  # a UAV heard is landing (none of those is critical)
         # Launches go before the next landing: a charged UAV climbs off the deck in a few seconds,
         # while UAVs waiting to land hold at their altitudes; the other way round, landings one
         # after another kept a relief on the deck until a UAV held by min_airborne had to leave
@@ -605,11 +610,21 @@ class FleetManager:
             events.append(Event(t, uav, "leave", why))
 
         n = len(self.ids)
-        covering, returning, landing, cover_rows, controlled, homing_count, landing_count, target, mass, command = (
-            _who_is_controlled(self.phase, tel.flight, link_ok)
-        )
-        cell_a = cell_b = np.zeros((0, 2))
-        cell_owner = np.zeros(0, dtype=np.intp)
+        (
+            covering,
+            returning,
+            landing,
+            to_usv,
+            cover_rows,
+            controlled,
+            homing_count,
+            landing_count,
+            target,
+            mass,
+            command,
+        ) = _who_is_controlled(self.phase, tel.flight, link_ok)
+        cell_a = cell_b = _NO_POINTS  # (none covering: shared, never written)
+        cell_owner = _NO_ROWS
         cost = 0.0
         if cover_rows.size:
             cvt_started = time.perf_counter()
@@ -622,7 +637,6 @@ class FleetManager:
                 tess = result.tessellation
                 cell_a, cell_b, cell_owner = tess.edge_a, tess.edge_b, cover_rows[tess.edge_owner]
             cost = result.locational_cost()
-        to_usv = returning | landing
         feedforward = None
         if homing_count or landing_count:
             feedforward = np.zeros((n, 2))
