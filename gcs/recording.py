@@ -50,6 +50,7 @@ PHASE_NAMES = [phase.label for phase in Phase]  # fleet/state "phase" holds indi
 _STRIP_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
 _POSITION_TYPE = rr.components.Position2DBatch._ARROW_DATATYPE
 _CLASS_ID_TYPE = rr.components.ClassIdBatch._ARROW_DATATYPE
+_TRANSLATION_TYPE = rr.components.Translation3DBatch._ARROW_DATATYPE
 
 
 class _ArrowBatch:
@@ -101,6 +102,15 @@ def points_columns(
         ids = pa.array(np.asarray(class_ids, dtype=np.uint16), type=_CLASS_ID_TYPE)
         columns.append(_arrow_column(rr.Points2D.descriptor_class_ids(), ids, lengths))
     return columns
+
+
+def translations_column(xy: NDArray[np.float64]) -> rr.ComponentColumn:
+    """A Transform3D translation column, one (x, y, 0) per row: as ``rr.Transform3D.columns``
+    makes it, in an eighth of the time."""
+    xyz = np.zeros((xy.shape[0], 3), np.float32)
+    xyz[:, :2] = xy
+    translations = pa.FixedSizeListArray.from_arrays(pa.array(xyz.reshape(-1)), type=_TRANSLATION_TYPE)
+    return _arrow_column(rr.Transform3D.descriptor_translation(), translations, np.ones(xy.shape[0], dtype=np.intp))
 
 
 def scalars_column(values: NDArray[np.float64]) -> rr.ComponentColumn:
@@ -472,7 +482,7 @@ class Recorder:
             rec.send_columns(
                 "map/density",
                 indexes=few_times,
-                columns=rr.Transform3D.columns(translation=np.c_[usv[few], np.zeros(few.size)]),
+                columns=[translations_column(usv[few])],
             )
             # The UAVs' positions again, drawn over the last seconds (the layout's time range): trails.
             trail = positions.reshape(rows, n, 2)[few].reshape(-1, 2)

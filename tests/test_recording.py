@@ -122,3 +122,25 @@ def test_a_recording_optimised_by_rerun_reads_the_same(short_run, tmp_path):
     for name in ("cells", "cell_owner", "uavs", "targets", "target_owner", "usv"):
         np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name))
     assert len(fa.region) == len(fb.region) > 0
+
+
+def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
+    """The writer's shortcuts write the same arrow arrays: the density's translations as
+    ``rr.Transform3D.columns`` makes them, and a moving flood's outlines (either way round) as
+    the rings of the polygons built from them."""
+    import rerun as rr
+
+    from gcs.coverage.region import MovingPolygon
+    from gcs.coverage.voronoi import as_geometry
+    from gcs.recording import region_column, strips_column, translations_column
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-500.0, 500.0, (37, 2))
+    (expected,) = rr.Transform3D.columns(translation=np.c_[xy, np.zeros(37)])
+    assert translations_column(xy).as_arrow_array().equals(expected.as_arrow_array())
+    ring = np.array([[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [330, 520], [90, 430]], dtype=float)
+    for vertices in (ring, ring[::-1].copy()):
+        flood = MovingPolygon.random(vertices, seed=2)
+        regions = [flood.outline_at(0.5 * k)[0] for k in range(40)]
+        built = strips_column([[as_geometry(region)] for region in regions])
+        assert region_column(regions).as_arrow_array().equals(built.as_arrow_array())
