@@ -220,10 +220,10 @@ def _phase_moves(
 def _who_is_controlled(phase, flight, link_ok):  # fmt: skip
     """Who the tick controls, in one compiled pass (a dozen numpy calls on a few rows were a
     twentieth of the tick): covering (flying, heard, COVERING), homing (flying, heard, RETURNING
-    or WAITING), landing (heard, LANDING, and its autopilot landing), the covering rows and the
-    controlled ones (covering, or on their way to the USV: homing or landing), how many are homing
-    and landing; and the
-    tick's arrays to fill: targets (NaN), masses and commands (0)."""
+    or WAITING), landing (heard, LANDING, and its autopilot landing), on the way to the USV
+    (homing or landing), the covering rows and the controlled ones (covering, or on the way to
+    the USV), how many are homing and landing; and the tick's arrays to fill: targets (NaN),
+    masses and commands (0)."""
     n = phase.shape[0]
     covering, homing = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
     landing, to_usv = np.zeros(n, np.bool_), np.zeros(n, np.bool_)

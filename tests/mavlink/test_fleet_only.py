@@ -275,9 +275,11 @@ def test_a_statustext_flood_leaves_the_loop_and_the_modes_alone(tmp_path):
     """Measured before: 9300 STATUSTEXT from a foreign component became 9304 events, a 1.17 MB
     summary and a stalled loop; every PX4 fell into its offboard-loss failsafe."""
     port = free_port()
-    path = fleet_file(tmp_path, two_uavs(port), run={"duration": 12.0, "settle_s": 2.0})
+    path = fleet_file(tmp_path, two_uavs(port), run={"duration": 16.0, "settle_s": 2.0})
     summary_path = tmp_path / "summary.json"
-    flood = FaultEvent(at=6.0, fault="statustext_flood", uav="uav2", count=10_000, for_s=2.0)  # in the mission
+    # At 10 s of the vehicles' clock: after gcs has started its mission (its start-up, the warm-up
+    # and the take-off took 6.2 s on a slow day), and before it ends (16 s of mission).
+    flood = FaultEvent(at=10.0, fault="statustext_flood", uav="uav2", count=10_000, for_s=2.0)
     with mock_vehicles(path, Faults(events=[flood])):
         code, _, err = finish(gcs("run", "--fleet", str(path), "--summary", str(summary_path)), timeout=90)
     assert code == 0, err[-3000:]
