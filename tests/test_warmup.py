@@ -31,8 +31,9 @@ def test_a_mavlink_fleet_file_is_given_starts_apart_round_the_boat():
 
 def test_the_warm_up_takes_the_tick_s_kernels_through_their_first_call():
     """In a fresh process: before it, the kernels of the coverage step, the guard, the tick's
-    phase moves and its outcome (the breaches among it) and FATII have no compiled version; after it, each has one (compiled, or loaded from numba's
-    cache), so the mission's first tick compiles nothing."""
+    phase moves and its outcome (the breaches among it) and FATII have no compiled version;
+    after it, each has one (compiled, or loaded from numba's cache), so the mission's first tick
+    compiles nothing."""
     script = f"""
 import json
 from pathlib import Path
