@@ -148,10 +148,16 @@ def fence_outside(points: NDArray[np.float64], shape: FenceShape, rows: NDArray[
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def band_excess(altitude: float, low: float, high: float) -> float:
+    """How far one altitude is outside [low, high], m (0 within)."""
+    return max(low - altitude, 0.0) + max(altitude - high, 0.0)
+
+
 def outside_band(altitude: NDArray[np.float64], low: float, high: float) -> NDArray[np.float64]:
-    """How far each altitude is outside [low, high], m (0 within)."""
+    """How far each altitude is outside [low, high], m (0 within): ``band_excess`` of each."""
     altitude = np.asarray(altitude, dtype=float)
-    return np.maximum(low - altitude, 0.0) + np.maximum(altitude - high, 0.0)
+    return np.array([band_excess(a, low, high) for a in altitude.reshape(-1).tolist()]).reshape(altitude.shape)
 
 
 @numba.njit(cache=True, nogil=True)

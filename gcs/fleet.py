@@ -25,7 +25,7 @@ from gcs.coverage.density import Gaussian
 from gcs.coverage.motion import TargetHistory
 from gcs.coverage.region import RegionMotion
 from gcs.coverage.voronoi import Region, inside_rings, region_rings
-from gcs.fence import FenceShape, _dense_outside, _dense_walls, fence_outside, fence_walls
+from gcs.fence import FenceShape, _dense_outside, _dense_walls, band_excess, fence_outside, fence_walls
 from gcs.regions import Fence
 from gcs.separation import _close_pairs, _held_in_cells, limit_to_buffered_cells
 from gcs.summary import ALTITUDE_GAP_M
@@ -279,7 +279,7 @@ def _tick_outcome(
     crossed = False
     for i in range(n):
         if airborne[i] and (phase[i] == COVERING or phase[i] == RETURNING or phase[i] == WAITING):
-            band_out[i] = max(low - altitude[i], 0.0) + max(altitude[i] - high, 0.0)
+            band_out[i] = band_excess(altitude[i], low, high)
         if (fence_out[i] > 0.0) != was_outside[i] or (band_out[i] > 0.0) != was_out_of_band[i]:
             crossed = True
     if within_m > 0.0:

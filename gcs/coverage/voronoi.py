@@ -119,20 +119,12 @@ def region_rings(region: Region) -> tuple[NDArray[np.float64], NDArray[np.float6
     return coords[:-1][same], coords[1:][same]
 
 
-def points_inside(points: NDArray[np.float64], region: Region) -> NDArray[np.bool_]:
-    """Whether each point (m, 2) is inside the region: the even-odd rule over its rings' edges
-    (``region_rings``; holes and parts included), compiled, as the tessellation's own test. A
-    point on the boundary may fall either way; GEOS's contains_xy costs more than this whole
-    test on the few points of a tick."""
-    ra, rb = region_rings(region)
-    return inside_rings(
-        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(ra), np.ascontiguousarray(rb)
-    )
-
-
 @numba.njit(cache=True, nogil=True)
 def inside_rings(points: NDArray[np.float64], ra: NDArray[np.float64], rb: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """points_inside for rings given as edges ``ra`` -> ``rb``."""
+    """Whether each point (m, 2) is inside the rings given as edges ``ra`` -> ``rb`` (a region's
+    ``region_rings``: holes and parts included): the even-odd rule, as the tessellation's own
+    test. A point on the boundary may fall either way; GEOS's contains_xy costs more than this
+    whole test on the few points of a tick."""
     inside = np.zeros(points.shape[0], np.bool_)
     for i in range(points.shape[0]):
         x, y = points[i, 0], points[i, 1]
