@@ -51,6 +51,24 @@ _STRIP_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
 _POSITION_TYPE = rr.components.Position2DBatch._ARROW_DATATYPE
 _CLASS_ID_TYPE = rr.components.ClassIdBatch._ARROW_DATATYPE
 _TRANSLATION_TYPE = rr.components.Translation3DBatch._ARROW_DATATYPE
+# The descriptors the writer's columns carry, made once.
+_STRIPS = rr.LineStrips2D.descriptor_strips()
+_STRIP_CLASS_IDS = rr.LineStrips2D.descriptor_class_ids()
+_POSITIONS = rr.Points2D.descriptor_positions()
+_POINT_CLASS_IDS = rr.Points2D.descriptor_class_ids()
+_TRANSLATION = rr.Transform3D.descriptor_translation()
+_SCALARS = rr.Scalars.descriptor_scalars()
+
+
+_PLAIN_VALUES: dict[str, Any] = {}
+
+
+def _plain_value(name: str) -> Any:
+    """The descriptor rr.AnyValues gives a value called ``name`` (made once per name)."""
+    descriptor = _PLAIN_VALUES.get(name)
+    if descriptor is None:
+        descriptor = _PLAIN_VALUES[name] = rr.ComponentDescriptor(name)
+    return descriptor
 
 
 class _ArrowBatch:
@@ -78,29 +96,43 @@ def ring_strips(geometries: Sequence[BaseGeometry]) -> tuple[NDArray[np.float32]
     return coords.astype(np.float32), offsets, part_owner[ring_part]
 
 
-def _strips(
-    coords: NDArray[np.float32], offsets: NDArray[np.int32], strips_per_row: NDArray[np.intp]
-) -> rr.ComponentColumn:
+def _rows(lengths: NDArray[np.intp]) -> NDArray[np.int32]:
+    """The offsets of a batch's rows (a leading 0, then the running total of ``lengths``): given
+    once to every column of the batch, not made again from its lengths by each."""
+    offsets = np.zeros(lengths.shape[0] + 1, dtype=np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    return offsets
+
+
+def _each(rows: int, per_row: int) -> NDArray[np.int32]:
+    """The offsets of ``rows`` rows of ``per_row`` values each."""
+    return np.arange(0, rows * per_row + 1, per_row, dtype=np.int32)
+
+
+def _strips(coords: NDArray[np.float32], offsets: NDArray[np.int32], rows: NDArray[np.int32]) -> rr.ComponentColumn:
+    """A LineStrips2D column: strip k is ``coords[offsets[k]:offsets[k + 1]]``; row r holds the
+    strips ``rows[r]`` to ``rows[r + 1]``."""
     values = pa.FixedSizeListArray.from_arrays(pa.array(coords.reshape(-1)), type=_STRIP_TYPE.value_type)
     strips = pa.ListArray.from_arrays(pa.array(offsets), values, type=_STRIP_TYPE)
-    return rr.ComponentColumn(rr.LineStrips2D.descriptor_strips(), _ArrowBatch(strips), lengths=strips_per_row)
+    return _arrow_column(_STRIPS, strips, rows)
 
 
-def _arrow_column(descriptor: Any, array: pa.Array, lengths: NDArray[np.intp] | None = None) -> rr.ComponentColumn:
-    """A component column straight from an arrow array (skips rerun's per-value conversion)."""
-    return rr.ComponentColumn(descriptor, _ArrowBatch(array), lengths=lengths)
+def _arrow_column(descriptor: Any, array: pa.Array, rows: NDArray[np.int32]) -> rr.ComponentColumn:
+    """A component column straight from an arrow array, its rows at ``rows`` (offsets: _rows,
+    _each); skips rerun's per-value conversion."""
+    return rr.ComponentColumn(descriptor, _ArrowBatch(array), offsets=rows)
 
 
 def points_columns(
-    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, lengths: NDArray[np.intp]
+    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, rows: NDArray[np.int32]
 ) -> list[rr.ComponentColumn]:
-    """Points2D columns: positions (and class ids), ``lengths[r]`` points in row r."""
+    """Points2D columns: positions (and class ids), row r the points ``rows[r]`` to ``rows[r + 1]``."""
     values = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1))
     positions = pa.FixedSizeListArray.from_arrays(values, type=_POSITION_TYPE)
-    columns = [_arrow_column(rr.Points2D.descriptor_positions(), positions, lengths)]
+    columns = [_arrow_column(_POSITIONS, positions, rows)]
     if class_ids is not None:
         ids = pa.array(np.asarray(class_ids, dtype=np.uint16), type=_CLASS_ID_TYPE)
-        columns.append(_arrow_column(rr.Points2D.descriptor_class_ids(), ids, lengths))
+        columns.append(_arrow_column(_POINT_CLASS_IDS, ids, rows))
     return columns
 
 
@@ -110,15 +142,13 @@ def translations_column(xy: NDArray[np.float64]) -> rr.ComponentColumn:
     xyz = np.zeros((xy.shape[0], 3), np.float32)
     xyz[:, :2] = xy
     translations = pa.FixedSizeListArray.from_arrays(pa.array(xyz.reshape(-1)), type=_TRANSLATION_TYPE)
-    return _arrow_column(rr.Transform3D.descriptor_translation(), translations, np.ones(xy.shape[0], dtype=np.intp))
+    return _arrow_column(_TRANSLATION, translations, _each(xy.shape[0], 1))
 
 
-def scalars_column(values: NDArray[np.float64]) -> rr.ComponentColumn:
-    """A Scalars column: one row per tick, each row all of ``values[r]`` (one series each)."""
-    rows = np.atleast_2d(np.asarray(values, dtype=np.float64).T).T
-    return _arrow_column(
-        rr.Scalars.descriptor_scalars(), pa.array(rows.reshape(-1)), np.full(rows.shape[0], rows.shape[1])
-    )
+def scalars_column(values: NDArray[np.float64], rows: NDArray[np.int32]) -> rr.ComponentColumn:
+    """A Scalars column: ``values`` flat, row r (a tick) the values ``rows[r]`` to ``rows[r + 1]``
+    (one series each)."""
+    return _arrow_column(_SCALARS, pa.array(np.asarray(values, dtype=np.float64).reshape(-1)), rows)
 
 
 def segments_columns(
@@ -127,14 +157,15 @@ def segments_columns(
     """LineStrips2D columns: for each row (tick) its segments a -> b as 2-point strips, each with
     the class id of its owner (so that a cell is drawn in its UAV's colour)."""
     counts = np.array([a.shape[0] for a in starts], dtype=np.intp)
-    a = np.concatenate(starts) if len(starts) else np.zeros((0, 2))
-    b = np.concatenate(ends) if len(ends) else np.zeros((0, 2))
-    coords = np.stack([a, b], axis=1).reshape(-1, 2).astype(np.float32)
-    offsets = np.arange(0, 2 * counts.sum() + 1, 2, dtype=np.int32)
-    ids = pa.array(
-        np.concatenate(owners).astype(np.uint16) if len(owners) else np.zeros(0, np.uint16), type=_CLASS_ID_TYPE
-    )
-    return [_strips(coords, offsets, counts), _arrow_column(rr.LineStrips2D.descriptor_class_ids(), ids, counts)]
+    total = int(counts.sum())
+    coords = np.empty((total, 2, 2), np.float32)  # segment k: its a, then its b
+    if total:
+        coords[:, 0] = np.concatenate(starts)
+        coords[:, 1] = np.concatenate(ends)
+    offsets = np.arange(0, 2 * total + 1, 2, dtype=np.int32)
+    ids = pa.array(np.concatenate(owners).astype(np.uint16) if total else np.zeros(0, np.uint16), type=_CLASS_ID_TYPE)
+    rows = _rows(counts)
+    return [_strips(coords.reshape(-1, 2), offsets, rows), _arrow_column(_STRIP_CLASS_IDS, ids, rows)]
 
 
 def region_column(regions: Sequence[Region]) -> rr.ComponentColumn:
@@ -144,11 +175,11 @@ def region_column(regions: Sequence[Region]) -> rr.ComponentColumn:
     rings = [r.vertices if isinstance(r, Outline) else None for r in regions]
     if not rings or any(ring is None for ring in rings) or len({ring.shape for ring in rings}) != 1:
         return strips_column([[as_geometry(r)] for r in regions])
-    stacked = np.stack(rings)  # (rows, V, 2)
-    closed = np.concatenate([stacked, stacked[:, :1]], axis=1)
-    per_ring = closed.shape[1]
-    offsets = (np.arange(len(rings) + 1) * per_ring).astype(np.int32)
-    return _strips(closed.reshape(-1, 2).astype(np.float32), offsets, np.ones(len(rings), dtype=np.intp))
+    vertices = rings[0].shape[0]
+    closed = np.empty((len(rings), vertices + 1, 2), np.float32)
+    closed[:, :vertices] = np.concatenate(rings).reshape(len(rings), vertices, 2)
+    closed[:, vertices] = closed[:, 0]
+    return _strips(closed.reshape(-1, 2), _each(len(rings), vertices + 1), _each(len(rings), 1))
 
 
 def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
@@ -160,7 +191,7 @@ def strips_column(rows: Sequence[Sequence[BaseGeometry]]) -> rr.ComponentColumn:
         row_of_geom.extend([row] * len(geoms))
     coords, offsets, owner = ring_strips(flat)
     row_of_strip = np.asarray(row_of_geom, dtype=np.intp)[owner] if owner.size else owner
-    return _strips(coords, offsets, np.bincount(row_of_strip, minlength=len(rows)))
+    return _strips(coords, offsets, _rows(np.bincount(row_of_strip, minlength=len(rows))))
 
 
 TRAIL_S = 10.0  # seconds of each UAV's past positions the map shows
@@ -443,6 +474,19 @@ class Recorder:
         n = len(self.ids)
         rows = len(records)
         uav_index = np.arange(n)
+        each_uav = _each(rows, n)  # the rows' offsets, given to every column of n values a tick
+        each_tick = _each(rows, 1)
+        # Whole batches at once, not record by record, and concatenated rather than stacked (a
+        # quarter of the time): each numpy call on one tick's few rows costs about as much as
+        # on a hundred ticks'.
+        positions = np.concatenate([r.position for r in records])  # (rows * n, 2)
+        target = np.concatenate([r.target for r in records])
+        covering = np.concatenate([r.covering for r in records])
+        airborne = np.concatenate([r.airborne for r in records])
+        command = np.concatenate([r.command for r in records])
+        usv = np.concatenate([r.usv for r in records]).reshape(rows, 2)
+        error = np.concatenate([r.error for r in records])
+        soc = np.concatenate([r.soc for r in records])
 
         rec.send_columns("map/region", indexes=times, columns=[region_column([r.region for r in records])])
         rec.send_columns(
@@ -452,26 +496,19 @@ class Recorder:
                 [r.cell_a for r in records], [r.cell_b for r in records], [r.cell_owner for r in records]
             ),
         )
-
-        positions = np.concatenate([r.position for r in records])
-        per_row = np.full(rows, n)
-        rec.send_columns(
-            "map/uavs", indexes=times, columns=points_columns(positions, np.tile(uav_index, rows), per_row)
-        )
-        # Whole batches at once, not record by record: each numpy call on one tick's few rows costs
-        # about as much as on a hundred ticks'.
-        target = np.stack([r.target for r in records])  # (rows, n, 2)
-        controlled = np.isfinite(target[:, :, 0])  # a target: covering, or in transit
+        uavs = points_columns(positions, np.tile(uav_index, rows), each_uav)
+        rec.send_columns("map/uavs", indexes=times, columns=uavs)
+        controlled = np.isfinite(target[:, 0])  # a target: covering, or in transit
         rec.send_columns(
             "map/targets",
             indexes=times,
-            columns=points_columns(target[controlled], np.nonzero(controlled)[1], controlled.sum(axis=1)),
+            columns=points_columns(
+                target[controlled],
+                np.flatnonzero(controlled) % n,
+                _rows(np.count_nonzero(controlled.reshape(rows, n), axis=1)),
+            ),
         )
-        covering = np.stack([r.covering for r in records])
-        airborne = np.stack([r.airborne for r in records])
-        command = np.stack([r.command for r in records])
-        usv = np.stack([r.usv for r in records])
-        rec.send_columns("map/usv", indexes=times, columns=points_columns(usv, None, np.ones(rows, int)))
+        rec.send_columns("map/usv", indexes=times, columns=points_columns(usv, None, each_tick))
         # The density's ellipses and the trails need no more than a few updates a second.
         few = np.flatnonzero(np.asarray(buf.tick) % TRAIL_EVERY == 0)
         if few.size:
@@ -489,48 +526,39 @@ class Recorder:
             rec.send_columns(
                 "map/trails",
                 indexes=few_times,
-                columns=points_columns(trail, np.tile(uav_index, few.size), np.full(few.size, n)),
+                columns=points_columns(trail, np.tile(uav_index, few.size), _each(few.size, n)),
             )
 
         state = {
             "x": positions[:, 0],
             "y": positions[:, 1],
             "altitude": np.concatenate([r.altitude for r in records]),
-            "error": np.concatenate([r.error for r in records]),
-            "covering": covering.reshape(-1),
-            "airborne": airborne.reshape(-1),
+            "error": error,
+            "covering": covering,
+            "airborne": airborne,
             "inside": np.concatenate([r.inside for r in records]),
-            "command_speed": np.hypot(command[:, :, 0], command[:, :, 1]).reshape(-1),
+            "command_speed": np.hypot(command[:, 0], command[:, 1]),
             "mass": np.concatenate([r.mass for r in records]),
-            "soc": np.concatenate([r.soc for r in records]),
+            "soc": soc,
             "phase": np.concatenate([r.phase for r in records]).astype(np.int64),
         }
         if records[0].fence_out is not None:  # a fence: how far outside it each UAV is
             state["fence_out"] = np.concatenate([r.fence_out for r in records])
             state["band_out"] = np.concatenate([r.band_out for r in records])
-        # Arrow arrays go through AnyValues as they are (a numpy array would be split per value).
-        state_columns = rr.AnyValues.columns(**{k: pa.array(v) for k, v in state.items()}).partition(per_row)
+        # Plain values (rr.AnyValues' columns: a descriptor of the name alone), n a tick.
+        state_columns = [_arrow_column(_plain_value(name), pa.array(value), each_uav) for name, value in state.items()]
         rec.send_columns("fleet/state", indexes=times, columns=state_columns)
-        rec.send_columns(
-            "fleet/coverage_cost", indexes=times, columns=[scalars_column(np.array([r.coverage_cost for r in records]))]
-        )
-        rec.send_columns(
-            "fleet/covering",
-            indexes=times,
-            columns=[scalars_column(covering.sum(axis=1).astype(float))],
-        )
-        rec.send_columns(
-            "fleet/airborne",
-            indexes=times,
-            columns=[scalars_column(airborne.sum(axis=1).astype(float))],
-        )
-        rec.send_columns("fleet/battery", indexes=times, columns=[scalars_column(np.stack([r.soc for r in records]))])
+        cost = np.array([r.coverage_cost for r in records])
+        rec.send_columns("fleet/coverage_cost", indexes=times, columns=[scalars_column(cost, each_tick)])
+        covering_count = np.count_nonzero(covering.reshape(rows, n), axis=1).astype(float)
+        rec.send_columns("fleet/covering", indexes=times, columns=[scalars_column(covering_count, each_tick)])
+        airborne_count = np.count_nonzero(airborne.reshape(rows, n), axis=1).astype(float)
+        rec.send_columns("fleet/airborne", indexes=times, columns=[scalars_column(airborne_count, each_tick)])
+        rec.send_columns("fleet/battery", indexes=times, columns=[scalars_column(soc, each_uav)])
         timing = np.array([[r.tick_s, r.cvt_s] for r in records]) * 1e3
-        rec.send_columns("fleet/compute_ms", indexes=times, columns=[scalars_column(timing)])
+        rec.send_columns("fleet/compute_ms", indexes=times, columns=[scalars_column(timing, _each(rows, 2))])
         # One series per UAV on one plot; NaN (a gap) while a UAV is not covering.
-        rec.send_columns(
-            "fleet/tracking_error", indexes=times, columns=[scalars_column(np.stack([r.error for r in records]))]
-        )
+        rec.send_columns("fleet/tracking_error", indexes=times, columns=[scalars_column(error, each_uav)])
         for row, record in enumerate(records):
             for event in record.events:
                 self._log_event(event, buf.tick[row], buf.t[row])

@@ -126,18 +126,46 @@ def test_a_recording_optimised_by_rerun_reads_the_same(short_run, tmp_path):
 
 def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
     """The writer's shortcuts write the same arrow arrays: the density's translations as
-    ``rr.Transform3D.columns`` makes them, and a moving flood's outlines (either way round) as
-    the rings of the polygons built from them."""
+    ``rr.Transform3D.columns`` makes them; points, scalars and plain values in rows of several
+    as rerun's columns partitioned by the rows' lengths; and a moving flood's outlines (either
+    way round) as the rings of the polygons built from them."""
+    import pyarrow as pa
     import rerun as rr
 
     from gcs.coverage.region import MovingPolygon
     from gcs.coverage.voronoi import as_geometry
-    from gcs.recording import region_column, strips_column, translations_column
+    from gcs.recording import (
+        _arrow_column,
+        _each,
+        _plain_value,
+        _rows,
+        points_columns,
+        region_column,
+        scalars_column,
+        strips_column,
+        translations_column,
+    )
 
     rng = np.random.default_rng(5)
     xy = rng.uniform(-500.0, 500.0, (37, 2))
     (expected,) = rr.Transform3D.columns(translation=np.c_[xy, np.zeros(37)])
     assert translations_column(xy).as_arrow_array().equals(expected.as_arrow_array())
+    # Rows of several values each, the rows' offsets given once for the batch's columns.
+    lengths = np.array([3, 0, 5, 8, 8, 1, 12])
+    rows = _rows(lengths)
+    ids = rng.integers(0, 8, 37)
+    built = points_columns(xy, ids, rows)
+    expected = rr.Points2D.columns(positions=xy.astype(np.float32), class_ids=ids.astype(np.uint16)).partition(lengths)
+    for mine, theirs in zip(built, expected, strict=True):
+        assert mine.component_descriptor() == theirs.component_descriptor()
+        assert mine.as_arrow_array().equals(theirs.as_arrow_array())
+    (expected,) = rr.Scalars.columns(scalars=xy[:, 0]).partition(lengths)
+    assert scalars_column(xy[:, 0], rows).as_arrow_array().equals(expected.as_arrow_array())
+    (expected,) = rr.AnyValues.columns(speed=pa.array(xy[:, 1])).partition(lengths)
+    mine = _arrow_column(_plain_value("speed"), pa.array(xy[:, 1]), rows)
+    assert mine.component_descriptor() == expected.component_descriptor()
+    assert mine.as_arrow_array().equals(expected.as_arrow_array())
+    assert _each(4, 8).tolist() == _rows(np.full(4, 8)).tolist() == [0, 8, 16, 24, 32]
     ring = np.array([[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [330, 520], [90, 430]], dtype=float)
     for vertices in (ring, ring[::-1].copy()):
         flood = MovingPolygon.random(vertices, seed=2)
