@@ -71,6 +71,51 @@ def _plain_value(name: str) -> Any:
     return descriptor
 
 
+def _arrow(values: NDArray[Any], arrow_type: pa.DataType) -> pa.Array:
+    """``values`` (a numpy array of ``arrow_type``'s width) as an arrow array in arrow's own
+    memory: a copy. ``pa.array`` shares the numpy array's memory instead, and letting go of it
+    then takes the GIL: rerun's file writer lets go of a batch's arrays once it has written them,
+    and so waited for the control loop's GIL hundreds of times a run (the paper's case: the
+    loop's thread gave way 329 times, now 78; its send and flush took 0.053 ms a tick, now
+    0.041; docs/performance.md)."""
+    flat = np.ascontiguousarray(values).reshape(-1)
+    memory = pa.allocate_buffer(flat.nbytes)
+    np.frombuffer(memory, dtype=flat.dtype)[:] = flat
+    return pa.Array.from_buffers(arrow_type, flat.size, [None, memory])
+
+
+_F32, _F64, _I32, _I64, _U16 = pa.float32(), pa.float64(), pa.int32(), pa.int64(), pa.uint16()
+_NANOSECONDS = pa.duration("ns")
+
+
+def _values(values: NDArray[Any]) -> pa.Array:
+    """A fleet/state column's values in arrow's memory: float64, int64, or bool (which arrow packs
+    into bits, in memory of its own)."""
+    if values.dtype == np.bool_:
+        return pa.array(values)
+    return _arrow(values, _F64 if values.dtype == np.float64 else _I64)
+
+
+class _TimeColumn:
+    """A timeline's column as ``rr.TimeColumn`` makes it (rerun's TimeColumnLike protocol), in
+    arrow's memory: ``sim_time`` a duration (seconds to whole nanoseconds, as rerun truncates
+    them), ``tick`` a sequence."""
+
+    def __init__(self, timeline: str, *, duration: NDArray[np.float64] | None = None, sequence: Any = None) -> None:
+        self.timeline = timeline
+        if duration is not None:
+            nanoseconds = (np.asarray(duration, dtype=np.float64) * 1e9).astype("timedelta64[ns]")
+            self.times = _arrow(nanoseconds.view(np.int64), _NANOSECONDS)
+        else:
+            self.times = _arrow(np.asarray(sequence, dtype=np.int64), _I64)
+
+    def timeline_name(self) -> str:
+        return self.timeline
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.times
+
+
 class _ArrowBatch:
     """A component batch that is already an arrow array (rerun's ComponentBatchLike protocol)."""
 
@@ -79,6 +124,23 @@ class _ArrowBatch:
 
     def as_arrow_array(self) -> pa.Array:
         return self._array
+
+
+class _ArrowColumn(rr.ComponentColumn):
+    """A component column of arrow arrays as they are: its values, and the offsets of its rows
+    (shared by the batch's columns, in arrow's memory). rerun's own takes numpy offsets and
+    converts them (sharing their memory: see _arrow) for each column."""
+
+    def __init__(self, descriptor: Any, values: pa.Array, rows: pa.Array) -> None:  # its own state: no numpy offsets
+        self.descriptor = descriptor
+        self.component_batch = _ArrowBatch(values)
+        self._rows = rows
+
+    def component_descriptor(self) -> Any:
+        return self.descriptor
+
+    def as_arrow_array(self) -> pa.Array:
+        return pa.ListArray.from_arrays(self._rows, self.component_batch.as_arrow_array())
 
 
 def ring_strips(geometries: Sequence[BaseGeometry]) -> tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.intp]]:
@@ -96,42 +158,42 @@ def ring_strips(geometries: Sequence[BaseGeometry]) -> tuple[NDArray[np.float32]
     return coords.astype(np.float32), offsets, part_owner[ring_part]
 
 
-def _rows(lengths: NDArray[np.intp]) -> NDArray[np.int32]:
-    """The offsets of a batch's rows (a leading 0, then the running total of ``lengths``): given
-    once to every column of the batch, not made again from its lengths by each."""
+def _rows(lengths: NDArray[np.intp]) -> pa.Array:
+    """The offsets of a batch's rows (a leading 0, then the running total of ``lengths``): made
+    once and given to every column of the batch."""
     offsets = np.zeros(lengths.shape[0] + 1, dtype=np.int32)
     np.cumsum(lengths, out=offsets[1:])
-    return offsets
+    return _arrow(offsets, _I32)
 
 
-def _each(rows: int, per_row: int) -> NDArray[np.int32]:
+def _each(rows: int, per_row: int) -> pa.Array:
     """The offsets of ``rows`` rows of ``per_row`` values each."""
-    return np.arange(0, rows * per_row + 1, per_row, dtype=np.int32)
+    return _arrow(np.arange(0, rows * per_row + 1, per_row, dtype=np.int32), _I32)
 
 
-def _strips(coords: NDArray[np.float32], offsets: NDArray[np.int32], rows: NDArray[np.int32]) -> rr.ComponentColumn:
+def _strips(coords: NDArray[np.float32], offsets: NDArray[np.int32], rows: pa.Array) -> rr.ComponentColumn:
     """A LineStrips2D column: strip k is ``coords[offsets[k]:offsets[k + 1]]``; row r holds the
     strips ``rows[r]`` to ``rows[r + 1]``."""
-    values = pa.FixedSizeListArray.from_arrays(pa.array(coords.reshape(-1)), type=_STRIP_TYPE.value_type)
-    strips = pa.ListArray.from_arrays(pa.array(offsets), values, type=_STRIP_TYPE)
+    values = pa.FixedSizeListArray.from_arrays(_arrow(coords, _F32), type=_STRIP_TYPE.value_type)
+    strips = pa.ListArray.from_arrays(_arrow(offsets, _I32), values, type=_STRIP_TYPE)
     return _arrow_column(_STRIPS, strips, rows)
 
 
-def _arrow_column(descriptor: Any, array: pa.Array, rows: NDArray[np.int32]) -> rr.ComponentColumn:
+def _arrow_column(descriptor: Any, array: pa.Array, rows: pa.Array) -> rr.ComponentColumn:
     """A component column straight from an arrow array, its rows at ``rows`` (offsets: _rows,
     _each); skips rerun's per-value conversion."""
-    return rr.ComponentColumn(descriptor, _ArrowBatch(array), offsets=rows)
+    return _ArrowColumn(descriptor, array, rows)
 
 
 def points_columns(
-    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, rows: NDArray[np.int32]
+    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, rows: pa.Array
 ) -> list[rr.ComponentColumn]:
     """Points2D columns: positions (and class ids), row r the points ``rows[r]`` to ``rows[r + 1]``."""
-    values = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1))
+    values = _arrow(np.asarray(xy, dtype=np.float32), _F32)
     positions = pa.FixedSizeListArray.from_arrays(values, type=_POSITION_TYPE)
     columns = [_arrow_column(_POSITIONS, positions, rows)]
     if class_ids is not None:
-        ids = pa.array(np.asarray(class_ids, dtype=np.uint16), type=_CLASS_ID_TYPE)
+        ids = _arrow(np.asarray(class_ids, dtype=np.uint16), _CLASS_ID_TYPE)
         columns.append(_arrow_column(_POINT_CLASS_IDS, ids, rows))
     return columns
 
@@ -141,14 +203,14 @@ def translations_column(xy: NDArray[np.float64]) -> rr.ComponentColumn:
     makes it, in an eighth of the time."""
     xyz = np.zeros((xy.shape[0], 3), np.float32)
     xyz[:, :2] = xy
-    translations = pa.FixedSizeListArray.from_arrays(pa.array(xyz.reshape(-1)), type=_TRANSLATION_TYPE)
+    translations = pa.FixedSizeListArray.from_arrays(_arrow(xyz, _F32), type=_TRANSLATION_TYPE)
     return _arrow_column(_TRANSLATION, translations, _each(xy.shape[0], 1))
 
 
-def scalars_column(values: NDArray[np.float64], rows: NDArray[np.int32]) -> rr.ComponentColumn:
+def scalars_column(values: NDArray[np.float64], rows: pa.Array) -> rr.ComponentColumn:
     """A Scalars column: ``values`` flat, row r (a tick) the values ``rows[r]`` to ``rows[r + 1]``
     (one series each)."""
-    return _arrow_column(_SCALARS, pa.array(np.asarray(values, dtype=np.float64).reshape(-1)), rows)
+    return _arrow_column(_SCALARS, _arrow(np.asarray(values, dtype=np.float64), _F64), rows)
 
 
 def segments_columns(
@@ -163,7 +225,7 @@ def segments_columns(
         coords[:, 0] = np.concatenate(starts)
         coords[:, 1] = np.concatenate(ends)
     offsets = np.arange(0, 2 * total + 1, 2, dtype=np.int32)
-    ids = pa.array(np.concatenate(owners).astype(np.uint16) if total else np.zeros(0, np.uint16), type=_CLASS_ID_TYPE)
+    ids = _arrow(np.concatenate(owners).astype(np.uint16) if total else np.zeros(0, np.uint16), _CLASS_ID_TYPE)
     rows = _rows(counts)
     return [_strips(coords.reshape(-1, 2), offsets, rows), _arrow_column(_STRIP_CLASS_IDS, ids, rows)]
 
@@ -468,8 +530,8 @@ class Recorder:
             return
         rec, records = self.rec, buf.records
         times = [
-            rr.TimeColumn("sim_time", duration=np.array(buf.t)),
-            rr.TimeColumn("tick", sequence=np.array(buf.tick)),
+            _TimeColumn("sim_time", duration=np.array(buf.t)),
+            _TimeColumn("tick", sequence=buf.tick),
         ]
         n = len(self.ids)
         rows = len(records)
@@ -513,8 +575,8 @@ class Recorder:
         few = np.flatnonzero(np.asarray(buf.tick) % TRAIL_EVERY == 0)
         if few.size:
             few_times = [
-                rr.TimeColumn("sim_time", duration=np.asarray(buf.t)[few]),
-                rr.TimeColumn("tick", sequence=np.asarray(buf.tick)[few]),
+                _TimeColumn("sim_time", duration=np.asarray(buf.t)[few]),
+                _TimeColumn("tick", sequence=np.asarray(buf.tick)[few]),
             ]
             rec.send_columns(
                 "map/density",
@@ -546,7 +608,7 @@ class Recorder:
             state["fence_out"] = np.concatenate([r.fence_out for r in records])
             state["band_out"] = np.concatenate([r.band_out for r in records])
         # Plain values (rr.AnyValues' columns: a descriptor of the name alone), n a tick.
-        state_columns = [_arrow_column(_plain_value(name), pa.array(value), each_uav) for name, value in state.items()]
+        state_columns = [_arrow_column(_plain_value(name), _values(value), each_uav) for name, value in state.items()]
         rec.send_columns("fleet/state", indexes=times, columns=state_columns)
         cost = np.array([r.coverage_cost for r in records])
         rec.send_columns("fleet/coverage_cost", indexes=times, columns=[scalars_column(cost, each_tick)])
