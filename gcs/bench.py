@@ -125,7 +125,10 @@ def bench_run(
                 f" best {recorded['best_ms_per_tick']:.3f} ms, {recorded['best_real_time_factor']:.1f}x)"
             )
         if plain and recorded:
-            line += f", +{100 * r['recording_cost']:.0f} % (best against best +{100 * r['best_recording_cost']:.0f} %)"
+            line += (
+                f", +{100 * r['recording_cost']:.0f} % (best against best +{100 * r['best_recording_cost']:.0f} %;"
+                f" each round's pair, median +{100 * r['paired_recording_cost']:.0f} %)"
+            )
         print(line)
         if plain:
             print(
@@ -193,6 +196,12 @@ def _medians(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     if "plain" in out and "recorded" in out:
         out["recording_cost"] = out["recorded"]["ms_per_tick"] / out["plain"]["ms_per_tick"] - 1.0
         out["best_recording_cost"] = out["recorded"]["best_ms_per_tick"] / out["plain"]["best_ms_per_tick"] - 1.0
+        # Each round's two runs are a minute's pair (one process, one after the other): their
+        # ratio leaves out how this machine's speed moves from minute to minute, which the
+        # medians of the rounds do not.
+        paired = [rec / plain - 1.0 for r in rounds for plain, rec in zip(r["plain"], r["recorded"], strict=False)]
+        out["paired_recording_cost"] = statistics.median(paired)
+        out["paired_recording_costs"] = paired
     return out
 
 
