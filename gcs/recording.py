@@ -18,6 +18,7 @@ Timelines: ``sim_time`` (mission seconds) and ``tick``.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import queue
 import subprocess
@@ -166,9 +167,16 @@ def _rows(lengths: NDArray[np.intp]) -> pa.Array:
     return _arrow(offsets, _I32)
 
 
+@functools.lru_cache(maxsize=256)  # the same few every batch (arrow arrays do not change)
 def _each(rows: int, per_row: int) -> pa.Array:
     """The offsets of ``rows`` rows of ``per_row`` values each."""
     return _arrow(np.arange(0, rows * per_row + 1, per_row, dtype=np.int32), _I32)
+
+
+@functools.lru_cache(maxsize=256)
+def _uav_ids(rows: int, n: int) -> pa.Array:
+    """Class ids 0 .. n - 1 (the UAVs' rows), ``rows`` times over."""
+    return _arrow(np.tile(np.arange(n, dtype=np.uint16), rows), _CLASS_ID_TYPE)
 
 
 def _strips(coords: NDArray[np.float32], offsets: NDArray[np.int32], rows: pa.Array) -> rr.ComponentColumn:
@@ -186,14 +194,15 @@ def _arrow_column(descriptor: Any, array: pa.Array, rows: pa.Array) -> rr.Compon
 
 
 def points_columns(
-    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | None, rows: pa.Array
+    xy: NDArray[np.float64], class_ids: NDArray[np.intp] | pa.Array | None, rows: pa.Array
 ) -> list[rr.ComponentColumn]:
-    """Points2D columns: positions (and class ids), row r the points ``rows[r]`` to ``rows[r + 1]``."""
+    """Points2D columns: positions (and class ids: numpy, or arrow as sent), row r the points
+    ``rows[r]`` to ``rows[r + 1]``."""
     values = _arrow(np.asarray(xy, dtype=np.float32), _F32)
     positions = pa.FixedSizeListArray.from_arrays(values, type=_POSITION_TYPE)
     columns = [_arrow_column(_POSITIONS, positions, rows)]
     if class_ids is not None:
-        ids = _arrow(np.asarray(class_ids, dtype=np.uint16), _CLASS_ID_TYPE)
+        ids = class_ids if isinstance(class_ids, pa.Array) else _arrow(np.asarray(class_ids, np.uint16), _CLASS_ID_TYPE)
         columns.append(_arrow_column(_POINT_CLASS_IDS, ids, rows))
     return columns
 
@@ -218,7 +227,7 @@ def segments_columns(
 ) -> list[rr.ComponentColumn]:
     """LineStrips2D columns: for each row (tick) its segments a -> b as 2-point strips, each with
     the class id of its owner (so that a cell is drawn in its UAV's colour)."""
-    counts = np.array([a.shape[0] for a in starts], dtype=np.intp)
+    counts = np.fromiter(map(len, starts), dtype=np.intp, count=len(starts))
     total = int(counts.sum())
     coords = np.empty((total, 2, 2), np.float32)  # segment k: its a, then its b
     if total:
@@ -535,7 +544,6 @@ class Recorder:
         ]
         n = len(self.ids)
         rows = len(records)
-        uav_index = np.arange(n)
         each_uav = _each(rows, n)  # the rows' offsets, given to every column of n values a tick
         each_tick = _each(rows, 1)
         # Whole batches at once, not record by record, and concatenated rather than stacked (a
@@ -558,7 +566,7 @@ class Recorder:
                 [r.cell_a for r in records], [r.cell_b for r in records], [r.cell_owner for r in records]
             ),
         )
-        uavs = points_columns(positions, np.tile(uav_index, rows), each_uav)
+        uavs = points_columns(positions, _uav_ids(rows, n), each_uav)
         rec.send_columns("map/uavs", indexes=times, columns=uavs)
         controlled = np.isfinite(target[:, 0])  # a target: covering, or in transit
         rec.send_columns(
@@ -588,7 +596,7 @@ class Recorder:
             rec.send_columns(
                 "map/trails",
                 indexes=few_times,
-                columns=points_columns(trail, np.tile(uav_index, few.size), _each(few.size, n)),
+                columns=points_columns(trail, _uav_ids(few.size, n), _each(few.size, n)),
             )
 
         state = {
