@@ -61,15 +61,10 @@ _TRANSLATION = rr.Transform3D.descriptor_translation()
 _SCALARS = rr.Scalars.descriptor_scalars()
 
 
-_PLAIN_VALUES: dict[str, Any] = {}
-
-
+@functools.cache  # the same dozen names every batch
 def _plain_value(name: str) -> Any:
-    """The descriptor rr.AnyValues gives a value called ``name`` (made once per name)."""
-    descriptor = _PLAIN_VALUES.get(name)
-    if descriptor is None:
-        descriptor = _PLAIN_VALUES[name] = rr.ComponentDescriptor(name)
-    return descriptor
+    """The descriptor rr.AnyValues gives a value called ``name``."""
+    return rr.ComponentDescriptor(name)
 
 
 def _arrow(values: NDArray[Any], arrow_type: pa.DataType) -> pa.Array:
@@ -128,9 +123,10 @@ class _ArrowBatch:
 
 
 class _ArrowColumn(rr.ComponentColumn):
-    """A component column of arrow arrays as they are: its values, and the offsets of its rows
-    (shared by the batch's columns, in arrow's memory). rerun's own takes numpy offsets and
-    converts them (sharing their memory: see _arrow) for each column."""
+    """A component column straight from arrow arrays (skipping rerun's per-value conversion):
+    its values, and the offsets of its rows (_rows, _each: shared by the batch's columns, in
+    arrow's memory). rerun's own takes numpy offsets and converts them (sharing their memory:
+    see _arrow) for each column."""
 
     def __init__(self, descriptor: Any, values: pa.Array, rows: pa.Array) -> None:  # its own state: no numpy offsets
         self.descriptor = descriptor
@@ -184,13 +180,7 @@ def _strips(coords: NDArray[np.float32], offsets: NDArray[np.int32], rows: pa.Ar
     strips ``rows[r]`` to ``rows[r + 1]``."""
     values = pa.FixedSizeListArray.from_arrays(_arrow(coords, _F32), type=_STRIP_TYPE.value_type)
     strips = pa.ListArray.from_arrays(_arrow(offsets, _I32), values, type=_STRIP_TYPE)
-    return _arrow_column(_STRIPS, strips, rows)
-
-
-def _arrow_column(descriptor: Any, array: pa.Array, rows: pa.Array) -> rr.ComponentColumn:
-    """A component column straight from an arrow array, its rows at ``rows`` (offsets: _rows,
-    _each); skips rerun's per-value conversion."""
-    return _ArrowColumn(descriptor, array, rows)
+    return _ArrowColumn(_STRIPS, strips, rows)
 
 
 def points_columns(
@@ -200,10 +190,10 @@ def points_columns(
     ``rows[r]`` to ``rows[r + 1]``."""
     values = _arrow(np.asarray(xy, dtype=np.float32), _F32)
     positions = pa.FixedSizeListArray.from_arrays(values, type=_POSITION_TYPE)
-    columns = [_arrow_column(_POSITIONS, positions, rows)]
+    columns = [_ArrowColumn(_POSITIONS, positions, rows)]
     if class_ids is not None:
         ids = class_ids if isinstance(class_ids, pa.Array) else _arrow(np.asarray(class_ids, np.uint16), _CLASS_ID_TYPE)
-        columns.append(_arrow_column(_POINT_CLASS_IDS, ids, rows))
+        columns.append(_ArrowColumn(_POINT_CLASS_IDS, ids, rows))
     return columns
 
 
@@ -213,13 +203,13 @@ def translations_column(xy: NDArray[np.float64]) -> rr.ComponentColumn:
     xyz = np.zeros((xy.shape[0], 3), np.float32)
     xyz[:, :2] = xy
     translations = pa.FixedSizeListArray.from_arrays(_arrow(xyz, _F32), type=_TRANSLATION_TYPE)
-    return _arrow_column(_TRANSLATION, translations, _each(xy.shape[0], 1))
+    return _ArrowColumn(_TRANSLATION, translations, _each(xy.shape[0], 1))
 
 
 def scalars_column(values: NDArray[np.float64], rows: pa.Array) -> rr.ComponentColumn:
     """A Scalars column: ``values`` flat, row r (a tick) the values ``rows[r]`` to ``rows[r + 1]``
     (one series each)."""
-    return _arrow_column(_SCALARS, _arrow(np.asarray(values, dtype=np.float64), _F64), rows)
+    return _ArrowColumn(_SCALARS, _arrow(np.asarray(values, dtype=np.float64), _F64), rows)
 
 
 def segments_columns(
@@ -236,7 +226,7 @@ def segments_columns(
     offsets = np.arange(0, 2 * total + 1, 2, dtype=np.int32)
     ids = _arrow(np.concatenate(owners).astype(np.uint16) if total else np.zeros(0, np.uint16), _CLASS_ID_TYPE)
     rows = _rows(counts)
-    return [_strips(coords.reshape(-1, 2), offsets, rows), _arrow_column(_STRIP_CLASS_IDS, ids, rows)]
+    return [_strips(coords.reshape(-1, 2), offsets, rows), _ArrowColumn(_STRIP_CLASS_IDS, ids, rows)]
 
 
 def region_column(regions: Sequence[Region]) -> rr.ComponentColumn:
@@ -616,7 +606,7 @@ class Recorder:
             state["fence_out"] = np.concatenate([r.fence_out for r in records])
             state["band_out"] = np.concatenate([r.band_out for r in records])
         # Plain values (rr.AnyValues' columns: a descriptor of the name alone), n a tick.
-        state_columns = [_arrow_column(_plain_value(name), _values(value), each_uav) for name, value in state.items()]
+        state_columns = [_ArrowColumn(_plain_value(name), _values(value), each_uav) for name, value in state.items()]
         rec.send_columns("fleet/state", indexes=times, columns=state_columns)
         cost = np.array([r.coverage_cost for r in records])
         rec.send_columns("fleet/coverage_cost", indexes=times, columns=[scalars_column(cost, each_tick)])

@@ -135,7 +135,7 @@ def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
     from gcs.coverage.region import MovingPolygon
     from gcs.coverage.voronoi import as_geometry
     from gcs.recording import (
-        _arrow_column,
+        _ArrowColumn,
         _each,
         _plain_value,
         _rows,
@@ -162,7 +162,7 @@ def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
     (expected,) = rr.Scalars.columns(scalars=xy[:, 0]).partition(lengths)
     assert scalars_column(xy[:, 0], rows).as_arrow_array().equals(expected.as_arrow_array())
     (expected,) = rr.AnyValues.columns(speed=pa.array(xy[:, 1])).partition(lengths)
-    mine = _arrow_column(_plain_value("speed"), pa.array(xy[:, 1]), rows)
+    mine = _ArrowColumn(_plain_value("speed"), pa.array(xy[:, 1]), rows)
     assert mine.component_descriptor() == expected.component_descriptor()
     assert mine.as_arrow_array().equals(expected.as_arrow_array())
     assert _each(4, 8).tolist() == _rows(np.full(4, 8)).tolist() == [0, 8, 16, 24, 32]
