@@ -1,6 +1,7 @@
-"""The fleet file's flood, as the fleet manager moves it: the paper's randomly drifting polygon,
-a GeoJSON outline, or timed GeoJSON outlines interpolated (the I/O lives here, the geometry in
-``gcs.coverage``)."""
+"""The fleet file's flood and fence as the core's objects: the paper's randomly drifting polygon,
+a GeoJSON outline, or timed GeoJSON outlines interpolated (gcs.coverage); the fence grown from the
+flood, or a fixed GeoJSON polygon, and its altitude band (gcs.safety.fence). The files are read
+here, and a bad one is a ``ConfigError`` naming its key."""
 
 from __future__ import annotations
 
@@ -11,12 +12,13 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from gcs.config import ConfigError, FleetConfig
+from gcs.config.base import ConfigError
+from gcs.config.fleet import FleetConfig
 from gcs.coverage.geojson import FramedRegion, GeoJsonError, StaticRegion, load_geojson
 from gcs.coverage.region import MovingPolygon, RegionMotion
 from gcs.coverage.voronoi import Region, as_geometry
-from gcs.fence import FenceShape, fence_polygon
 from gcs.geodesy import LocalFrame
+from gcs.safety.fence import Fence
 
 
 def build_region(config: FleetConfig, horizon_s: float, source: str = "fleet file") -> RegionMotion:
@@ -71,40 +73,6 @@ def reshaped_polygon(
     raise ConfigError(
         source, "region.reshape", f"no valid polygon in {RESHAPE_TRIES} draws: jitter_m {jitter_m:g} is too large"
     )
-
-
-FENCE_REFRESH_S = 0.5
-
-
-class Fence:
-    """The fence at any time: the flood region grown by the margin (it moves with the flood),
-    or a fixed polygon; and the altitude band (gcs.fence)."""
-
-    def __init__(self, fixed: BaseGeometry | None, margin_m: float, low: float, high: float) -> None:
-        self.fixed = fixed
-        self.margin_m = margin_m
-        self.low, self.high = low, high
-        self._shape = FenceShape.of(fixed) if fixed is not None else None
-        self._around: Region | None = None  # the region the shape was grown from
-        self._built = -math.inf  # and when
-
-    def shape_at(self, region: Region, t: float) -> FenceShape:
-        """The fence around this tick's flood polygon: grown again when the flood has changed and
-        FENCE_REFRESH_S has passed (a flood's edge moves a metre or two in that time, a tenth of
-        the margin; growing it takes a tenth of a millisecond, every tick)."""
-        stale = region is not self._around and (t - self._built >= FENCE_REFRESH_S or t < self._built)
-        if self.fixed is None and (self._shape is None or stale):
-            self._shape = FenceShape.of(fence_polygon(as_geometry(region), self.margin_m))
-            self._around, self._built = region, t
-        assert self._shape is not None
-        return self._shape
-
-    def describe(self) -> dict[str, object]:
-        """What the summary and the recording say of it."""
-        return {
-            "polygon": "geojson" if self.fixed is not None else f"region + {self.margin_m:g} m",
-            "altitude_m": [self.low, None if math.isinf(self.high) else self.high],
-        }
 
 
 def build_fence(config: FleetConfig, source: str = "fleet file") -> Fence | None:
