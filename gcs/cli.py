@@ -44,7 +44,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gcs", description="Fly a UAV fleet over a moving flood with a USV as its charging base.")
     parser.add_argument("--version", action="version", version=f"gcs {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run_and_sim(sub)
+    _add_records(sub)
+    _add_studies(sub)
+    _add_bench(sub)
+    return parser
 
+
+def _add_run_and_sim(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="fly a fleet file (on the kinematic mock with --mock)")
     run.add_argument("--fleet", required=True, type=Path, help="the fleet file (YAML)")
     run.add_argument("--mock", action="store_true", help="use the built-in kinematic mock instead of MAVLink endpoints")
@@ -74,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--faults", type=Path, metavar="FILE", help="faults to inject (a sim.faults section of its own; replaces it)"
     )
 
+
+def _add_records(sub: argparse._SubParsersAction) -> None:
     inspect = sub.add_parser("inspect", help="metrics of a finished run, from its recording alone")
     inspect.add_argument("rrd", type=Path, help="the run's .rrd recording")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -84,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--kind", choices=["map", "errors"], default="map", help="map: six panels; errors: curves")
     plot.add_argument("--at", help="map: the times of the panels, e.g. 0,30,31,60,61,100 (default: key moments)")
     plot.add_argument("--vs", type=Path, metavar="OTHER.rrd", help="errors: overlay a second run")
+
+
+def _add_studies(sub: argparse._SubParsersAction) -> None:
     sweep = sub.add_parser(
         "sweep",
         help="many mock runs over a grid of fleet-file values, on Dask; `gcs sweep report RESULTS` (docs/sweeps.md)",
@@ -104,6 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
     tune.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:8786, instead of a local cluster")
 
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="benchmarks (see docs/performance.md)")
     bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     scenario = bench_sub.add_parser("run", help="wall time of whole mock runs, with and without a recording")
@@ -150,14 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     cov.add_argument("--mean", help="mean of the Gaussian x,y in m (default: the region's centroid)")
     cov.add_argument("--seed", type=int, default=0, help="seed of the points")
     cov.add_argument("--json", type=Path, help="write the results here as JSON")
-    return parser
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from gcs.sweep import run_sweep
+    from gcs.study.sweep import run_sweep
 
     if str(args.file) == "report":
-        from gcs.sweep_report import DEFAULT_FIGURES, report
+        from gcs.study.report import DEFAULT_FIGURES, report
 
         if args.results is None:
             raise ConfigError("gcs sweep report", None, "which results file? gcs sweep report RESULTS.parquet")
@@ -180,7 +193,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from gcs.tune import run_tune
+    from gcs.study.tune import run_tune
 
     for option, value in (("--trials", args.trials), ("--workers", args.workers)):
         if value is not None and value < 1:
@@ -199,7 +212,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from gcs.config import check_run_length, load_fleet
-    from gcs.runner import RunOptions, format_summary, run_fleet
+    from gcs.record.summary import format_summary
+    from gcs.run import RunOptions, run_fleet
 
     overrides = list(args.overrides)
     if args.seed is not None:
@@ -225,8 +239,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     import signal
 
     from gcs.config import load_fleet
+    from gcs.run.serve import serve_fleet
     from sim_backend.faults import load_faults
-    from sim_backend.server import serve
 
     config = load_fleet(args.fleet, args.overrides)
     try:
@@ -246,7 +260,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             print(f"gcs sim: {line}", flush=True)
 
     try:
-        serve(config, fast=args.fast, stop=lambda: stopping["now"], report=report, faults=faults)
+        serve_fleet(config, fast=args.fast, stop=lambda: stopping["now"], report=report, faults=faults)
     except ValueError as exc:  # faults naming what the fleet file does not have
         print(f"gcs: error: {args.fleet}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -258,9 +272,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from gcs.inspection import inspect_recording
-    from gcs.recording import RecordingError
-    from gcs.runner import format_summary
+    from gcs.record.inspect import inspect_recording
+    from gcs.record.reader import RecordingError
+    from gcs.record.summary import format_summary
 
     try:
         summary = inspect_recording(args.rrd)
@@ -272,8 +286,8 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from gcs.plot import plot_errors, plot_map
-    from gcs.recording import RecordingError, read_run
+    from gcs.record.plot import plot_errors, plot_map
+    from gcs.record.reader import RecordingError, read_run
 
     try:  # a clear error for a file that is not a run recording
         for path in [args.recording] + ([args.vs] if args.vs is not None else []):
@@ -302,12 +316,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from gcs.bench import bench_mavlink, bench_run
-
     if args.bench == "run":
+        from gcs.bench.run import bench_run
+
         return bench_run(args.fleet, args.repeat, args.overrides, args.json, args.baseline)
     if args.bench == "profile":
-        from gcs.bench_profile import bench_profile
+        from gcs.bench.profile import bench_profile
         from sim_backend.profiles import profile
 
         try:
@@ -316,7 +330,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise ConfigError("--vehicle", None, str(exc.args[0])) from None
         return bench_profile(args.vehicle, args.plot, args.json)
     if args.bench == "controller":
-        from gcs.bench_controller import bench_controller
+        from gcs.bench.controller import bench_controller
         from sim_backend.profiles import profile
 
         try:
@@ -328,11 +342,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise ConfigError("bench controller", None, "--gains needs positive numbers, --workers at least 1")
         return bench_controller(args.vehicle, args.workers, args.plot, args.json, tuple(gains))
     if args.bench == "soak":
-        from gcs.bench_soak import bench_soak
+        from gcs.bench.soak import bench_soak
 
         return bench_soak(args.fleet, args.hours, args.every, args.overrides, args.json)
     if args.bench == "sweep":
-        from gcs.bench_sweep import bench_sweep
+        from gcs.bench.sweep import bench_sweep
 
         if args.runs < 1:
             raise ConfigError("--runs", None, f"must be at least 1, got {args.runs}")
@@ -341,7 +355,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise ConfigError("--cores", None, f"worker counts must be at least 1, got {args.cores}")
         return bench_sweep(args.fleet, args.runs, args.duration, args.overrides, cores, args.json)
     if args.bench == "coverage":
-        from gcs.bench_coverage import bench_coverage
+        from gcs.bench.coverage import bench_coverage
 
         sizes = _numbers("--n", args.n, int)
         sigma = _numbers("--sigma", args.sigma, float)
@@ -352,6 +366,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             )
         sx, sy = sigma[0], sigma[-1]
         return bench_coverage(sizes, args.polygon, (sx, sy), (mean[0], mean[1]) if mean else None, args.seed, args.json)
+    from gcs.bench.mavlink import bench_mavlink
+
     counts = _numbers("--vehicles", args.vehicles, int)
     return bench_mavlink(counts, args.rate, args.duration, max(1, args.per_endpoint), args.json)
 

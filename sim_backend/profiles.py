@@ -35,10 +35,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from gcs.config import FleetConfig
 
 G = 9.80665  # m/s^2
 
@@ -169,20 +165,3 @@ def profile(name: str) -> VehicleProfile:
         return PROFILES[name]
     except KeyError:
         raise KeyError(f"unknown vehicle profile {name!r}; known: {', '.join(PROFILE_NAMES)}") from None
-
-
-def fleet_profiles(config: FleetConfig, names: list[str] | None = None) -> list[VehicleProfile]:
-    """Each UAV's profile (its own ``vehicle`` or ``sim.vehicle``, or ``names``), with the ``sim``
-    overrides."""
-    sim = config.sim
-    changes: dict[str, float] = {}
-    if sim.climb_rate is not None:
-        changes["climb_rate"] = sim.climb_rate
-    if sim.descent_rate is not None:  # the whole descent: fast and slow parts alike
-        changes["descent_rate"] = changes["land_speed"] = sim.descent_rate
-    if sim.max_speed is not None:
-        changes["max_speed"] = sim.max_speed
-    if names is None:
-        names = [config.uav_vehicle(i) for i in range(len(config.uavs))]
-    chosen = [profile(name) for name in names]
-    return [p.replace(**changes) if changes else p for p in chosen]

@@ -13,17 +13,13 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gcs.control.response import VehicleModel, VelocityResponse
 from sim_backend.disturbance import RotatingWind
 from sim_backend.plant import Law, VehiclePlant
-from sim_backend.profiles import VehicleProfile, fleet_profiles
-
-if TYPE_CHECKING:
-    from gcs.config import FleetConfig
+from sim_backend.profiles import VehicleProfile
 
 STEP_MPS = 0.01  # small: the shaper's jerk limit is not reached (it would be from about 0.1 m/s)
 SETTLED = 1e-4  # the step's displacement per tick within this (relative) of the step: settled
@@ -60,12 +56,6 @@ def vehicle_model(profile: VehicleProfile, dt: float) -> VehicleModel:
     return VehicleModel(
         measure_response(profile, dt), min(profile.accel_max, profile.lean_accel_max), profile.top_speed
     )
-
-
-def fleet_models(config: FleetConfig, dt: float, mavlink: bool) -> dict[str, VehicleModel]:
-    """Each UAV's model, by id (``FleetConfig.uav_model`` says which profile)."""
-    names = [config.uav_model(i, mavlink) for i in range(len(config.uavs))]
-    return {uav.id: vehicle_model(p, dt) for uav, p in zip(config.uavs, fleet_profiles(config, names), strict=True)}
 
 
 def model_error(profile: VehicleProfile, dt: float, amplitude: float, omega: float, periods: float = 4.0) -> float:

@@ -1,4 +1,4 @@
-"""``gcs sim``: serve every endpoint of a fleet file with MAVLink mock vehicles.
+"""``gcs sim``: serve every endpoint of a fleet (``SimSpec``) with MAVLink mock vehicles.
 
 Each endpoint is the other side of what gcs opens: where gcs listens (``udpin:H:P``) the mock
 vehicles send to H:P; where gcs sends (``udpout:H:P``) they listen on H:P; where gcs connects
@@ -26,15 +26,16 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
-from gcs.config import FleetConfig, signing_key
 from gcs.geodesy import LocalFrame
-from sim_backend.autopilots import ArduBoatSim, ArduCopterSim, Px4Sim, Readiness, SimAutopilot
+from sim_backend.autopilots import Readiness, SimAutopilot
 from sim_backend.battery import Battery
 from sim_backend.boat import ChargingPads
 from sim_backend.disturbance import RotatingWind
 from sim_backend.faults import FaultEvent, Faults, FaultyLink
+from sim_backend.personalities import ArduBoatSim, ArduCopterSim, Px4Sim
 from sim_backend.plant import Law, VehiclePlant
-from sim_backend.profiles import IDEAL, fleet_profiles
+from sim_backend.profiles import IDEAL
+from sim_backend.spec import SimBoat, SimSpec
 
 ABOARD_RADIUS_M = 5.0  # a UAV that lands this close to the boat's centre has landed on it
 
@@ -139,93 +140,44 @@ class SimFleet:
 
     def __init__(
         self,
-        config: FleetConfig,
+        spec: SimSpec,
         fast: bool = False,
         clock: Callable[[], float] = time.monotonic,
         faults: Faults | None = None,
     ) -> None:
-        """``faults``: what to inject (None: the fleet file's ``sim.faults``). ValueError: faults
-        naming an endpoint or a UAV the fleet file does not have; OSError: a port is taken."""
-        sim = config.sim
-        faults = faults if faults is not None else sim.faults
-        self.signing_key = signing_key(config)  # the fleet file's, as gcs uses it
+        """``faults``: what to inject (None: the spec's). ValueError: faults naming an endpoint or
+        a UAV the fleet does not have; OSError: a port is taken."""
+        faults = faults if faults is not None else spec.faults
+        self.signing_key = spec.signing_key  # the fleet file's, as gcs uses it
         self.clock = clock
-        self.frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
-        fast = fast or sim.fast
+        self.frame = LocalFrame(*spec.origin)
+        fast = fast or spec.fast
+        ready = spec.readiness
         readiness = Readiness(
-            heartbeat_s=min(sim.heartbeat_after_s, 0.2) if fast else sim.heartbeat_after_s,
-            arming_s=min(sim.arming_after_s, 0.5) if fast else sim.arming_after_s,
-            gps_s=min(sim.gps_after_s, 1.0) if fast else sim.gps_after_s,
+            heartbeat_s=min(ready.heartbeat_s, 0.2) if fast else ready.heartbeat_s,
+            arming_s=min(ready.arming_s, 0.5) if fast else ready.arming_s,
+            gps_s=min(ready.gps_s, 1.0) if fast else ready.gps_s,
         )
-        starts = []
-        for index, uav in enumerate(config.uavs):
-            x, y = uav.start if uav.start is not None else (5.0 * index, 0.0)
-            starts.append([x, y, 0.0])
-        has_boat = bool(config.usv.endpoint)
-        if has_boat:
-            starts.append([*config.usv.start, 0.0])
+        starts = [[*uav.start, 0.0] for uav in spec.uavs]
+        if spec.boat is not None:
+            starts.append([*spec.boat.start, 0.0])
         self.plant = VehiclePlant(
             np.array(starts, dtype=float).reshape(-1, 3),
-            fleet_profiles(config) + ([IDEAL] if has_boat else []),  # the boat cruises: no velocity loop
-            wind=RotatingWind(config.disturbance.amplitude, config.disturbance.omega),
-            physics_hz=sim.physics_hz,
+            [uav.profile for uav in spec.uavs] + ([IDEAL] if spec.boat is not None else []),  # the boat cruises
+            wind=RotatingWind(*spec.wind),
+            physics_hz=spec.physics_hz,
         )
-        self.physics_dt = 1.0 / sim.physics_hz
+        self.physics_dt = 1.0 / spec.physics_hz
         self.endpoints: dict[str, Endpoint] = {}
         self.vehicles: list[SimAutopilot] = []
         self.by_uav: dict[str, SimAutopilot] = {}
-        b = config.battery
-        power = PowerModel(b.capacity_wh, b.hover_w, b.drag)
-        charge = ChargeModel(config.usv.charge_time_s, config.usv.swap_time_s)
-        started = clock()
-        for index, uav in enumerate(config.uavs):
-            if not uav.endpoint:
-                continue
-            kind = Px4Sim if config.uav_autopilot(index) == "px4" else ArduCopterSim
-            vehicle = kind(
-                config.uav_sysid(index),
-                index,
-                self.plant,
-                self.frame,
-                Battery(power, charge, soc=uav.soc or config.battery.start_soc),
-                readiness,
-                started,
-                guided_timeout_s=sim.guided_timeout_s,
-                offboard_loss_s=sim.offboard_loss_s,
-            )
-            self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
-            self.vehicles.append(vehicle)
-            self.by_uav[uav.id] = vehicle
-            self._sign(vehicle)
+        self.started = started = clock()
+        self._add_uavs(spec, readiness, started)
         self.boat: SimAutopilot | None = None
-        if has_boat:
-            row = len(config.uavs)
-            self.plant.cruise[row, :2] = config.usv.velocity
-            self.boat = ArduBoatSim(
-                config.usv.sysid,
-                row,
-                self.plant,
-                self.frame,
-                Battery(PowerModel(1000.0, 50.0, 0.0), ChargeModel()),
-                readiness,
-                started,
-            )
-            self._endpoint(config.usv.endpoint).vehicles[self.boat.sysid] = self.boat
-            self.vehicles.append(self.boat)
-            self._sign(self.boat)
-        self.pads = ChargingPads(config.usv.pads)
-        self.started = started
-        self.faults = faults or Faults()
-        self._fault_events = sorted(self.faults.events, key=lambda e: e.at)
-        self.faults_done: list[tuple[float, FaultEvent]] = []  # (when, what) of every fault applied
-        self._floods: list[list[Any]] = []  # statustext_flood under way: [vehicle, encoder, count, per s, began, sent]
-        self._check_faults()
-        for index, (url, endpoint) in enumerate(self.endpoints.items()):
-            link = self.faults.for_endpoint(url)
-            if link is not None:
-                seed = 2 * (1000 * self.faults.seed + index)  # each direction of each link its own draws
-                endpoint.inbound = FaultyLink(link, endpoint.tcp, seed=seed)
-                endpoint.outbound = FaultyLink(link, endpoint.tcp, seed=seed + 1)
+        if spec.boat is not None:
+            self._add_boat(spec.boat, len(spec.uavs), readiness, started)
+        self.pads = ChargingPads(spec.pads)
+        self._add_faults(faults or Faults())
         self.selector = selectors.DefaultSelector()
         for endpoint in self.endpoints.values():
             self.selector.register(endpoint.sock, selectors.EVENT_READ, endpoint)
@@ -237,6 +189,58 @@ class SimFleet:
         self._running = False
         for endpoint in self.endpoints.values():  # with signing on, what comes in is checked
             endpoint.parser = _parser(self.signing_key)
+
+    def _add_uavs(self, spec: SimSpec, readiness: Readiness, started: float) -> None:
+        """The UAVs served on an endpoint, each on its row of the plant."""
+        for index, uav in enumerate(spec.uavs):
+            if not uav.endpoint:
+                continue
+            kind = Px4Sim if uav.autopilot == "px4" else ArduCopterSim
+            vehicle = kind(
+                uav.sysid,
+                index,
+                self.plant,
+                self.frame,
+                Battery(spec.power, spec.charge, soc=uav.soc),
+                readiness,
+                started,
+                guided_timeout_s=spec.guided_timeout_s,
+                offboard_loss_s=spec.offboard_loss_s,
+            )
+            self._endpoint(uav.endpoint).vehicles[vehicle.sysid] = vehicle
+            self.vehicles.append(vehicle)
+            self.by_uav[uav.id] = vehicle
+            self._sign(vehicle)
+
+    def _add_boat(self, boat: SimBoat, row: int, readiness: Readiness, started: float) -> None:
+        """The boat (an ArduRover), cruising on the plant's last row."""
+        self.plant.cruise[row, :2] = boat.velocity
+        self.boat = ArduBoatSim(
+            boat.sysid,
+            row,
+            self.plant,
+            self.frame,
+            Battery(PowerModel(1000.0, 50.0, 0.0), ChargeModel()),
+            readiness,
+            started,
+        )
+        self._endpoint(boat.endpoint).vehicles[self.boat.sysid] = self.boat
+        self.vehicles.append(self.boat)
+        self._sign(self.boat)
+
+    def _add_faults(self, faults: Faults) -> None:
+        """What to inject: checked against the fleet, each link's faults seeded per direction."""
+        self.faults = faults
+        self._fault_events = sorted(self.faults.events, key=lambda e: e.at)
+        self.faults_done: list[tuple[float, FaultEvent]] = []  # (when, what) of every fault applied
+        self._floods: list[list[Any]] = []  # statustext_flood under way: [vehicle, encoder, count, per s, began, sent]
+        self._check_faults()
+        for index, (url, endpoint) in enumerate(self.endpoints.items()):
+            link = self.faults.for_endpoint(url)
+            if link is not None:
+                seed = 2 * (1000 * self.faults.seed + index)  # each direction of each link its own draws
+                endpoint.inbound = FaultyLink(link, endpoint.tcp, seed=seed)
+                endpoint.outbound = FaultyLink(link, endpoint.tcp, seed=seed + 1)
 
     def _sign(self, vehicle: SimAutopilot) -> None:
         """With a key, the vehicle signs all it sends (its own link id, as each autopilot has)."""
@@ -521,14 +525,14 @@ class SimFleet:
 
 
 def serve(
-    config: FleetConfig,
+    spec: SimSpec,
     fast: bool,
     stop: Callable[[], bool],
     report: Callable[[str], None],
     faults: Faults | None = None,
 ) -> None:
-    """Run the mock vehicles of ``config`` until ``stop()`` says so (``gcs sim``)."""
-    fleet = SimFleet(config, fast=fast, faults=faults)
+    """Run the mock vehicles of ``spec`` until ``stop()`` says so (``gcs sim``)."""
+    fleet = SimFleet(spec, fast=fast, faults=faults)
     if fleet.faults.links or fleet.faults.events:
         report(f"faults: {len(fleet.faults.links)} on links, {len(fleet.faults.events)} on vehicles")
     for line in fleet.describe():

@@ -29,7 +29,7 @@ def fleet_file() -> Path:
 def paper_runs(tmp_path_factory):
     """The paper's case (fleet.yaml) flown once per controller for the whole session."""
     from gcs.config import load_fleet
-    from gcs.runner import RunOptions, run_fleet
+    from gcs.run import RunOptions, run_fleet
 
     out = tmp_path_factory.mktemp("paper")
     runs = {}

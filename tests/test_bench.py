@@ -2,7 +2,7 @@
 
 import pytest
 
-from gcs.bench import _medians
+from gcs.bench.run import _medians
 
 
 def test_the_recording_cost_of_the_medians_of_the_best_runs_and_of_each_rounds_pair():

@@ -146,7 +146,7 @@ def test_every_example_fleet_file_is_valid(example):
 
 
 def test_each_uav_takes_its_own_vehicle_profile_or_the_fleet_s(fleet_file):
-    from sim_backend.profiles import fleet_profiles
+    from gcs.vehicles.models import fleet_profiles
 
     config = load_fleet(fleet_file, ["sim.vehicle=arducopter", "uavs.2.vehicle=px4", "sim.climb_rate=3"])
     profiles = fleet_profiles(config)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from gcs.config import load_fleet
-from gcs.recording import read_run
-from gcs.runner import RunOptions, format_summary, run_fleet
+from gcs.record.reader import read_run
+from gcs.record.summary import format_summary
+from gcs.run import RunOptions, run_fleet
 
 ENDURANCE = Path(__file__).resolve().parents[1] / "examples" / "fleet-endurance.yaml"
 

@@ -1,4 +1,4 @@
-"""The fence (gcs.fence): its walls by hand, no setpoint leading outside as a property, FATII's
+"""The fence (gcs.safety.fence): its walls by hand, no setpoint leading outside as a property, FATII's
 adaptation frozen along a wall, and the whole loop on the mock (a UAV outside brought back and
 reported; a fence that cuts the flood never crossed)."""
 
@@ -18,11 +18,11 @@ from gcs.control.basis import FourierBasis
 from gcs.control.fatii import FatiiController
 from gcs.control.saturation import saturate
 from gcs.coverage.geojson import enu_to_geojson
-from gcs.fence import FenceShape, fence_outside, fence_polygon, fence_walls, outside_band, outside_distance
 from gcs.geodesy import LocalFrame
-from gcs.inspection import inspect_recording
-from gcs.runner import RunOptions, run_fleet
-from gcs.separation import limit_to_buffered_cells
+from gcs.record.inspect import inspect_recording
+from gcs.run import RunOptions, run_fleet
+from gcs.safety.fence import FenceShape, fence_outside, fence_polygon, fence_walls, outside_band, outside_distance
+from gcs.safety.separation import limit_to_buffered_cells
 
 ROOT = Path(__file__).resolve().parents[1]
 SQUARE = shapely.Polygon([(0, 0), (100, 0), (100, 100), (0, 100)])
@@ -255,7 +255,7 @@ def cut_fence(tmp_path_factory) -> Path:
 def test_a_fence_that_cuts_the_flood_is_never_crossed(tmp_path, cut_fence, vehicle):
     """The CVT puts centroids beyond the fence; the fleet stays behind it (and without the fence
     it would have gone there)."""
-    from gcs.recording import read_run
+    from gcs.record.reader import read_run
 
     common = ["run.duration=60", *INSIDE_STARTS, *vehicle]
     fenced, rrd = _run(tmp_path, "fenced", [*common, f"safety.fence.geojson={cut_fence}"])
@@ -271,13 +271,13 @@ def test_a_fence_that_cuts_the_flood_is_never_crossed(tmp_path, cut_fence, vehic
 
 
 def test_a_uav_outside_the_altitude_band_is_reported_and_brought_back():
-    from gcs.fleet import FleetManager
-    from gcs.regions import build_fence, build_region
-    from gcs.runner import build_controller, make_backend, make_scheduler, stopping_of
+    from gcs.config.regions import build_fence, build_region
+    from gcs.mission import FleetManager
+    from gcs.run.build import build_controller, make_backend, make_scheduler, stopping_of
 
     config = load_fleet(ROOT / "fleet.yaml", ["safety.fence.max_altitude_m=40", "battery.schedule=[]"])
     dt = 1.0 / config.run.rate_hz
-    backend = make_backend(config, RunOptions(mock=True))
+    backend = make_backend(config, mock=True)
     fleet = FleetManager(
         config,
         backend,
@@ -303,11 +303,11 @@ def test_a_fence_looked_up_through_its_tree_flies_as_a_dense_one(tmp_path, monke
     """The fleet's two ways to the walls (a fence of many segments through its tree, a small one
     in the compiled pass) hold the same commands: the whole run the same, a UAV brought back
     from outside included."""
-    import gcs.fence
+    import gcs.safety.fence
 
     common = ["uavs.0.start=[-60, 60]", "run.duration=10", "disturbance.amplitude=5"]
     dense, _ = _run(tmp_path, "dense", common)
-    monkeypatch.setattr(gcs.fence, "DENSE_SEGMENTS", 0)  # every fence through its tree
+    monkeypatch.setattr(gcs.safety.fence, "DENSE_SEGMENTS", 0)  # every fence through its tree
     tree, _ = _run(tmp_path, "tree", common)
     assert [e["kind"] for e in dense["events"] if e["kind"].startswith("fence")] == ["fence_breach", "fence_return"]
     assert tree["events"] == dense["events"] and tree["fence"] == dense["fence"]

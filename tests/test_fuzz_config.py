@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from pydantic import BaseModel
 
 from gcs.config import ConfigError, FleetConfig, load_fleet
-from gcs.runner import RunOptions, run_fleet
+from gcs.run import RunOptions, run_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
 FLEET = ROOT / "fleet.yaml"

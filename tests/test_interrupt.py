@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.inspection import inspect_recording
-from gcs.recording import read_run
+from gcs.record.inspect import inspect_recording
+from gcs.record.reader import read_run
 
 TIMEOUT_S = 120
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 
 from gcs.config import load_fleet
-from gcs.runner import RunOptions, run_fleet
+from gcs.run import RunOptions, run_fleet
 
 
 def run_slow_landings(fleet_file, tmp_path, *extra: str) -> dict:

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from gcs.config import load_fleet
-from gcs.live import RunView
-from gcs.runner import RunOptions, run_fleet
+from gcs.record.live import RunView
+from gcs.run import RunOptions, run_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
 WAIT_S = 120.0

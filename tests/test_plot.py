@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from gcs.plot import DPI, MAP_SIZE, key_moments, plot_errors, plot_map
-from gcs.recording import read_run
+from gcs.record.plot import DPI, MAP_SIZE, key_moments, plot_errors, plot_map
+from gcs.record.reader import read_run
 
 
 def assert_not_blank(png) -> np.ndarray:

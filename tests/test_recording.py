@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.config import load_fleet
-from gcs.recording import RecordingError, _rerun_cli, add_footer, read_maps, read_run
-from gcs.runner import RunOptions, run_fleet
+from gcs.record.reader import RecordingError, _rerun_cli, add_footer, read_maps, read_run
+from gcs.run import RunOptions, run_fleet
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_a_file_that_is_not_a_recording_is_refused(tmp_path):
 
 
 def test_a_run_stopped_before_its_first_tick_still_has_a_summary():
-    from gcs.summary import RunMetrics
+    from gcs.record.summary import RunMetrics
 
     summary = RunMetrics(settle_s=5.0, dt=0.02).summary(mode="mavlink", controller="fatii", uavs=3, interrupted=True)
     assert summary["ticks"] == 0 and summary["interrupted"] is True
@@ -134,13 +134,13 @@ def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
 
     from gcs.coverage.region import MovingPolygon
     from gcs.coverage.voronoi import as_geometry
-    from gcs.recording import (
-        _ArrowColumn,
-        _each,
-        _plain_value,
-        _rows,
+    from gcs.record.columns import (
+        ArrowColumn,
+        each_row,
+        plain_value,
         points_columns,
         region_column,
+        row_offsets,
         scalars_column,
         strips_column,
         translations_column,
@@ -152,7 +152,7 @@ def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
     assert translations_column(xy).as_arrow_array().equals(expected.as_arrow_array())
     # Rows of several values each, the rows' offsets given once for the batch's columns.
     lengths = np.array([3, 0, 5, 8, 8, 1, 12])
-    rows = _rows(lengths)
+    rows = row_offsets(lengths)
     ids = rng.integers(0, 8, 37)
     built = points_columns(xy, ids, rows)
     expected = rr.Points2D.columns(positions=xy.astype(np.float32), class_ids=ids.astype(np.uint16)).partition(lengths)
@@ -162,10 +162,10 @@ def test_the_hand_built_columns_are_the_ones_rerun_and_geos_would_give():
     (expected,) = rr.Scalars.columns(scalars=xy[:, 0]).partition(lengths)
     assert scalars_column(xy[:, 0], rows).as_arrow_array().equals(expected.as_arrow_array())
     (expected,) = rr.AnyValues.columns(speed=pa.array(xy[:, 1])).partition(lengths)
-    mine = _ArrowColumn(_plain_value("speed"), pa.array(xy[:, 1]), rows)
+    mine = ArrowColumn(plain_value("speed"), pa.array(xy[:, 1]), rows)
     assert mine.component_descriptor() == expected.component_descriptor()
     assert mine.as_arrow_array().equals(expected.as_arrow_array())
-    assert _each(4, 8).tolist() == _rows(np.full(4, 8)).tolist() == [0, 8, 16, 24, 32]
+    assert each_row(4, 8).tolist() == row_offsets(np.full(4, 8)).tolist() == [0, 8, 16, 24, 32]
     ring = np.array([[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [330, 520], [90, 430]], dtype=float)
     for vertices in (ring, ring[::-1].copy()):
         flood = MovingPolygon.random(vertices, seed=2)

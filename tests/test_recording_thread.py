@@ -13,9 +13,10 @@ import pytest
 import shapely
 
 from gcs.config import load_fleet
-from gcs.fleet import Event, TickRecord
-from gcs.recording import Recorder, RecordingWriteError, _Buffer, read_run
-from gcs.runner import RunOptions, run_fleet
+from gcs.mission import Event, TickRecord
+from gcs.record.reader import read_run
+from gcs.record.writer import Recorder, RecordingWriteError, _Buffer
+from gcs.run import RunOptions, run_fleet
 
 WAIT_S = 30.0  # every wait on the writer thread is bounded by this
 IDS = ["a", "b", "c"]

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import shapely
 
-import gcs.regions as regions
+import gcs.config.regions as regions
 from gcs.config import ConfigError, load_fleet
-from gcs.regions import build_region, reshaped_polygon
+from gcs.config.regions import build_region, reshaped_polygon
 
 PAPER = np.array(  # fleet.yaml's flood
     [

@@ -10,7 +10,7 @@ import shapely
 
 from gcs.config import load_fleet
 from gcs.coverage.region import MovingPolygon
-from gcs.inspection import inspect_recording
+from gcs.record.inspect import inspect_recording
 
 
 def test_fatii_converges_through_both_reconfigurations(paper_runs):

@@ -1,4 +1,4 @@
-"""Separation by buffered Voronoi cells (gcs.separation): the limits, by hand and as a property."""
+"""Separation by buffered Voronoi cells (gcs.safety.separation): the limits, by hand and as a property."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.separation import (
+from gcs.safety.separation import (
     PART_S,
     Stopping,
     braking_speed,
@@ -130,12 +130,12 @@ def test_close_pairs_are_the_airborne_pairs_within_the_separation_and_a_layer():
 
 def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path):
     """Every UAV of the paper's case started on one spot, all bound to 20 m: on the mock they
-    start on the ground there and take off in turns, each moving off the spot (gcs.takeoff);
+    start on the ground there and take off in turns, each moving off the spot (gcs.safety.takeoff);
     the two that leave wait their turn at the boat apart; no pair in breach the whole run."""
     import io
 
     from gcs.config import load_fleet
-    from gcs.runner import RunOptions, run_fleet
+    from gcs.run import RunOptions, run_fleet
 
     root = Path(__file__).resolve().parents[1]
     same = [f"uavs.{i}.start=[120, 160]" for i in range(8)]
@@ -165,7 +165,7 @@ def test_lagging_vehicles_from_one_point_in_one_layer_are_kept_apart(tmp_path, v
     import io
 
     from gcs.config import load_fleet
-    from gcs.runner import RunOptions, run_fleet
+    from gcs.run import RunOptions, run_fleet
 
     root = Path(__file__).resolve().parents[1]
     same = [f"uavs.{i}.start=[120, 160]" for i in range(8)]
@@ -184,7 +184,7 @@ def test_lagging_vehicles_from_one_point_in_one_layer_are_kept_apart(tmp_path, v
 
 
 def test_transit_layers_by_hand():
-    from gcs.takeoff import CLIMBED_M, transit_layer
+    from gcs.safety.takeoff import CLIMBED_M, transit_layer
 
     layered = np.array([10.0, 13.0, 16.0])
     assert transit_layer(1, layered, np.array([])) == 13.0  # its own layer is its own: no climb
@@ -196,7 +196,7 @@ def test_transit_layers_by_hand():
 
 
 def test_take_off_turns_by_hand():
-    from gcs.takeoff import clear_to_climb, spot_group, takeoff_rank, way_out
+    from gcs.safety.takeoff import clear_to_climb, spot_group, takeoff_rank, way_out
 
     position = np.zeros((3, 2))
     seen = np.ones(3, dtype=bool)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.summary import RunArrays, RunMetrics, summarize
+from gcs.record.summary import RunArrays, RunMetrics, summarize
 
 
 def run_of(error: np.ndarray, dt: float = 0.1) -> RunArrays:

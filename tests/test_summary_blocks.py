@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gcs.battery import Phase
-from gcs.summary import ALTITUDE_GAP_M, BLOCK_TICKS, PHASES, RunMetrics
+from gcs.record.summary import ALTITUDE_GAP_M, BLOCK_TICKS, PHASES, RunMetrics
 
 DT = 0.1
 

@@ -1,4 +1,4 @@
-"""Sweeps (gcs.sweep): the runs a sweep file asks for, a summary as one row, and the whole sweep
+"""Sweeps (gcs.study.sweep): the runs a sweep file asks for, a summary as one row, and the whole sweep
 on a Dask LocalCluster that loses a worker mid-sweep, restarted, and on another number of workers."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from gcs.config import ConfigError, load_fleet
-from gcs.sweep import (
+from gcs.study.sweep import (
     ERROR_COLUMN,
     KEY_COLUMN,
     comparable,
@@ -56,7 +56,7 @@ def test_the_issues_sweep_is_twelve_runs_with_the_seeds_as_run_seed(tmp_path):
 
 
 def test_ranges_and_random_draws():
-    from gcs.sweep import SweepSpec
+    from gcs.study.sweep import SweepSpec
 
     spec = SweepSpec.model_validate(
         {
@@ -158,7 +158,7 @@ def test_a_sweep_on_two_workers_survives_losing_one_restarts_and_agrees_with_one
 
 
 def test_the_report_table_by_hand():
-    from gcs.sweep_report import figure_table, markdown
+    from gcs.study.report import figure_table, markdown
 
     rows = [
         {
@@ -183,7 +183,7 @@ def test_the_report_table_by_hand():
 
 def test_gcs_sweep_report_writes_the_tables_and_the_plots(tmp_path):
     from gcs.cli import main
-    from gcs.sweep import write_results
+    from gcs.study.sweep import write_results
 
     rows = [
         {

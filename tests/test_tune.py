@@ -1,4 +1,4 @@
-"""gcs tune (gcs.tune): the tune file, the objective over a trial's runs, the fragment, and a
+"""gcs tune (gcs.study.tune): the tune file, the objective over a trial's runs, the fragment, and a
 small study on a LocalCluster that is stopped and resumed from its SQLite storage."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from gcs.config import ConfigError
-from gcs.sweep import ERROR_COLUMN
-from gcs.tune import fragment, load_tune, run_tune, score
+from gcs.study.sweep import ERROR_COLUMN
+from gcs.study.tune import fragment, load_tune, run_tune, score
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""gcs.warmup: a MAVLink run first takes its numeric kernels through their first call on the mock."""
+"""gcs.run.warmup: a MAVLink run first takes its numeric kernels through their first call on the mock."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.config import load_fleet
-from gcs.warmup import WARM_UP_S, mock_copy
+from gcs.run.warmup import WARM_UP_S, mock_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,11 +38,12 @@ def test_the_warm_up_takes_the_tick_s_kernels_through_their_first_call():
 import json
 from pathlib import Path
 from gcs.config import load_fleet
-from gcs.warmup import compile_kernels
-import gcs.fleet, gcs.control.fatii
+from gcs.run.runner import compile_kernels
+import gcs.mission.kernels, gcs.control.fatii
 import importlib
 cvt = importlib.import_module("gcs.coverage.cvt")
-kernels = [cvt._small_cvt, gcs.fleet._guarded_commands, gcs.fleet._phase_moves, gcs.fleet._tick_outcome,
+k = gcs.mission.kernels
+kernels = [cvt._small_cvt, k.guarded_commands, k.phase_moves, k.tick_outcome,
            gcs.control.fatii._fatii_update]
 assert not any(k.signatures for k in kernels)
 compile_kernels(load_fleet(Path({str(ROOT / "examples" / "fleet-mavlink.yaml")!r}), ["controller.kind=fatii"]))
@@ -56,12 +57,12 @@ print(json.dumps([len(k.signatures) for k in kernels]))
 def test_a_warm_up_stopped_by_a_signal_starts_no_mission(monkeypatch):
     """Ctrl-C (or SIGTERM) during the warm-up: the run ends there (exit 130 from the CLI), before
     any link is opened, rather than go on to fly."""
-    import gcs.runner
-    from gcs.runner import RunOptions, run_fleet
+    import gcs.run.runner
+    from gcs.run import RunOptions, run_fleet
 
-    monkeypatch.setattr(gcs.runner, "compile_kernels", lambda config: (0.1, True))
+    monkeypatch.setattr(gcs.run.runner, "compile_kernels", lambda config: (0.1, True))
     opened = []
-    monkeypatch.setattr(gcs.runner, "make_backend", lambda *args: opened.append(args))
+    monkeypatch.setattr(gcs.run.runner, "make_backend", lambda *args: opened.append(args))
     with pytest.raises(KeyboardInterrupt):
         run_fleet(load_fleet(ROOT / "examples" / "fleet-mavlink.yaml"), RunOptions(mock=False, quiet=True))
     assert opened == []

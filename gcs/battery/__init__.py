@@ -1,4 +1,11 @@
-"""Batteries: the power model, the USV's pads, and the scheduler policies (pure, no I/O)."""
+"""Batteries: the power model, the USV's pads, and the scheduler policies (pure, no I/O).
+
+- ``energy``: the power model, the intercept of the moving boat, the energy a UAV needs home.
+- ``pads``: the pads' queue and charge model.
+- ``policies``: ``Scheduler`` (schedule, soc, naive): who leaves, lands, is charged, launches.
+
+Part of the core: imports numpy and nothing else of gcs.
+"""
 
 from __future__ import annotations
 

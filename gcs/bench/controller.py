@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.bench_profile import below_from
+from gcs.bench.profile import below_from
 from gcs.config import load_fleet
 from sim_backend.fit import DATA
 
@@ -72,8 +72,8 @@ class Case:
 
 def _scaled_plant(scale: tuple[tuple[str, float], ...]) -> Any:
     """``fleet_profiles`` for the mock's vehicles only, with their profile's numbers scaled: the
-    controller's model (``sim_backend.response.fleet_models``) still sees the profile as it is."""
-    from sim_backend.profiles import fleet_profiles
+    controller's model (``gcs.vehicles.models.fleet_models``) still sees the profile as it is."""
+    from gcs.vehicles.models import fleet_profiles
 
     def profiles(config: Any, names: list[str] | None = None) -> list[Any]:
         out = fleet_profiles(config, names)
@@ -85,7 +85,8 @@ def _scaled_plant(scale: tuple[tuple[str, float], ...]) -> Any:
 def fly(case: Case) -> dict[str, Any]:
     """Run a case on the in-process mock; its summary and what the report needs of its ticks."""
     import gcs.vehicles.mock as mock
-    from gcs.runner import RunOptions, build_controller, run_fleet
+    from gcs.run import RunOptions, run_fleet
+    from gcs.run.build import build_controller
 
     config = load_fleet(case.fleet, list(case.overrides))
     original = mock.fleet_profiles

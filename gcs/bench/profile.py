@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from scipy.signal import find_peaks
 
 from gcs.config import load_fleet
-from gcs.runner import RunOptions, run_fleet
+from gcs.run import RunOptions, run_fleet
 from sim_backend.fit import DATA, compare, format_comparison, plot_comparison
 from sim_backend.profiles import profile as profile_named
 

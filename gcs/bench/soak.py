@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from gcs.config import load_fleet
-from gcs.fleet import TickRecord
-from gcs.runner import RunOptions, run_fleet
+from gcs.mission import TickRecord
+from gcs.run import RunOptions, run_fleet
 
 SOAK_SET = ("sim.vehicle=arducopter", "controller.kind=model_based", "controller.k=null")
 

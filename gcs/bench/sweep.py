@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.config import load_fleet
-from gcs.sweep import ERROR_COLUMN, run_point
+from gcs.study.sweep import ERROR_COLUMN, run_point
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,7 +69,7 @@ def bench_sweep(
             ) as cluster,
             Client(cluster) as client,
         ):
-            client.run(lambda: __import__("gcs.runner"))  # the imports are the start-up's, not the runs'
+            client.run(lambda: __import__("gcs.run"))  # the imports are the start-up's, not the runs'
             startup_s = time.perf_counter() - up
             began = time.perf_counter()
             futures = [client.submit(run_point, config, {}, 0, 3600.0, pure=False) for config in configs]

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-import math
 from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
 
 from gcs.config.base import Speed, Strict, at_least
-from gcs.config.limits import MAX_CAPACITY_WH, MAX_DRAG, MAX_POWER_W, MAX_SCHEDULE_EVENTS, MAX_UAVS, MIN_CAPACITY_WH, MIN_POWER_W
+from gcs.config.limits import (
+    MAX_CAPACITY_WH,
+    MAX_DRAG,
+    MAX_POWER_W,
+    MAX_SCHEDULE_EVENTS,
+    MAX_UAVS,
+    MIN_CAPACITY_WH,
+    MIN_POWER_W,
+)
 
 
 class ScheduledEvent(Strict):

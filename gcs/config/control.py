@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
 
-from gcs.control import CONTROLLER_KINDS, PAPER_GAIN
 from gcs.config.base import ModelKind, Strict
-from gcs.config.limits import MAX_ACCEL_MS2, MAX_BASIS_AMPLITUDE, MAX_BASIS_FUNCTIONS, MAX_GAIN_PER_S, MAX_LATENCY_S, MAX_SPEED_MS
+from gcs.config.limits import (
+    MAX_ACCEL_MS2,
+    MAX_BASIS_AMPLITUDE,
+    MAX_BASIS_FUNCTIONS,
+    MAX_GAIN_PER_S,
+    MAX_LATENCY_S,
+    MAX_SPEED_MS,
+)
+from gcs.control import CONTROLLER_KINDS, PAPER_GAIN
 
 
 class BasisConfig(Strict):

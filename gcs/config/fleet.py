@@ -4,20 +4,29 @@ the limits on a run's length."""
 from __future__ import annotations
 
 import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated
 
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator, model_validator
 
+from gcs.config.base import AUTOPILOT_PROFILE, ConfigError, Strict, at_least
 from gcs.config.battery import BatteryConfig, TransitConfig
 from gcs.config.control import ControllerConfig, DisturbanceConfig
+from gcs.config.limits import (
+    MAX_DURATION_S,
+    MAX_PERIMETER_PER_SIGMA,
+    MAX_RATE_HZ,
+    MAX_REGION_DRAWN_VERTICES,
+    MAX_REGION_DRAWS,
+    MAX_SEED,
+    MAX_TICKS,
+    MAX_UAV_TICKS,
+    MAX_UAVS,
+    MIN_RATE_HZ,
+)
 from gcs.config.mavlink import MavlinkConfig
 from gcs.config.region import DensityConfig, RegionConfig
 from gcs.config.safety import SafetyConfig
 from gcs.config.vehicles import MockConfig, OriginConfig, SimConfig, UavConfig, UavDefaults, UsvConfig
-from gcs.config.base import AUTOPILOT_PROFILE, ConfigError, Strict, at_least
-from gcs.config.limits import MAX_DURATION_S, MAX_PERIMETER_PER_SIGMA, MAX_RATE_HZ, MAX_REGION_DRAWN_VERTICES, MAX_REGION_DRAWS, MAX_SEED, MAX_TICKS, MAX_UAVS, MAX_UAV_TICKS, MIN_RATE_HZ
 
 
 class RunConfig(Strict):

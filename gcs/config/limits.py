@@ -1,15 +1,16 @@
 """The fleet file's limits. A fleet file may come from anywhere: every value that sizes memory or
 time is bounded, far beyond any real mission, so that a typo or a hostile file is exit status 2
 and one message, not a hang, a MemoryError or NaN in the summary. docs/fleet-file.md lists them
-("Limits"). The flood's outline's own limits are the GeoJSON reader's (gcs.coverage.limits).
+("Limits"). The flood outline's own limits are the GeoJSON conversion's (gcs.outline_limits).
 """
 
 # The outline's limits are all the fleet file's too: named here with the rest.
-from gcs.coverage.limits import MAX_FRAME_VERTICES, MAX_GEOJSON_BYTES, MAX_REGION_VERTICES  # noqa: F401
+from gcs.outline_limits import MAX_FRAME_VERTICES, MAX_REGION_VERTICES  # noqa: F401
 
 MAX_FLEET_FILE_BYTES = 1 << 20  # the fleet file (fleet.yaml is 3 KB); a 50 MB one took 6.3 GB to load
 MAX_YAML_NODES = 1_000_000  # values once YAML aliases are expanded: refuses "billion laughs"
 MAX_YAML_DEPTH = 32  # nesting of mappings and lists (a fleet file nests 4 deep)
+MAX_GEOJSON_BYTES = 16 << 20  # one GeoJSON file (MAX_REGION_VERTICES pretty-printed are ~7 MB)
 MAX_GEOJSON_TOTAL_BYTES = 256 << 20  # all of region.frames' files together (parsing takes ~2 s per 16 MB)
 MAX_REGION_FRAMES = 1_000  # outlines in region.frames
 MAX_COORDINATE_M = 1e7  # |x| and |y| of a position: 10 000 km from the origin is off the planet's frame

@@ -10,10 +10,10 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from gcs.config.fleet import FleetConfig, sigma_problem
-from gcs.config.mavlink import MAX_KEY_FILE_BYTES, SIGNING_ENV
 from gcs.config.base import ConfigError
+from gcs.config.fleet import FleetConfig, sigma_problem
 from gcs.config.limits import MAX_FLEET_FILE_BYTES, MAX_GEOJSON_TOTAL_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES
+from gcs.config.mavlink import MAX_KEY_FILE_BYTES, SIGNING_ENV
 
 
 def _read_yaml(path: Path) -> Any:

@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
-
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from gcs.config.base import Strict
 from gcs.config.limits import MAX_COMMAND_RETRIES, MAX_TELEMETRY_HZ
-
 
 SIGNING_ENV = "GCS_SIGNING_KEY"  # the key's environment variable when the fleet file names none
 MAX_KEY_FILE_BYTES = 4096  # a signing key file (a passphrase or 64 hex digits)

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated
 
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator, model_validator
 
 from gcs.config.base import Point, Sigma, Strict, Velocity, at_least
 from gcs.config.limits import MAX_COORDINATE_M, MAX_REGION_FRAMES, MAX_REGION_VERTICES, MAX_SEED, MIN_REDRAW_S

@@ -5,7 +5,11 @@ here, and a bad one is a ``ConfigError`` naming its key."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import stat
+from pathlib import Path
 
 import numpy as np
 import shapely
@@ -14,9 +18,9 @@ from shapely.geometry.base import BaseGeometry
 
 from gcs.config.base import ConfigError
 from gcs.config.fleet import FleetConfig
-from gcs.coverage.geojson import FramedRegion, GeoJsonError, StaticRegion, load_geojson
+from gcs.config.limits import MAX_GEOJSON_BYTES
+from gcs.coverage.geojson import FramedRegion, GeoJsonError, StaticRegion, geojson_to_enu
 from gcs.coverage.region import MovingPolygon, RegionMotion
-from gcs.coverage.voronoi import Region, as_geometry
 from gcs.geodesy import LocalFrame
 from gcs.safety.fence import Fence
 
@@ -89,3 +93,40 @@ def build_fence(config: FleetConfig, source: str = "fleet file") -> Fence | None
             raise ConfigError(source, "safety.fence.geojson", f"{fence.geojson}: {err}") from None
     high = fence.max_altitude_m if fence.max_altitude_m is not None else math.inf
     return Fence(fixed, fence.margin_m, fence.min_altitude_m, high)
+
+
+def read_limited(path: str | Path, max_bytes: int = MAX_GEOJSON_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (reading at most one more): a
+    device or a pipe (/dev/zero took 15 GB) or a huge file is a ``GeoJsonError``."""
+    try:
+        # O_NONBLOCK: a FIFO opens at once (to be refused) instead of waiting for a writer.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except (OSError, ValueError) as err:  # ValueError: a NUL in the path
+        raise GeoJsonError(f"cannot be read: {getattr(err, 'strerror', None) or err}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        what = "is a directory" if stat.S_ISDIR(mode) else "not a regular file (a device, a pipe or a socket)"
+        raise GeoJsonError(f"cannot be read: {what}")
+    with os.fdopen(fd, "rb") as stream:
+        try:
+            data = stream.read(max_bytes + 1)
+        except OSError as err:
+            raise GeoJsonError(f"cannot be read: {err.strerror or err}") from None
+    if len(data) > max_bytes:
+        raise GeoJsonError(f"larger than the limit of {max_bytes >> 20} MiB for a GeoJSON file")
+    return data
+
+
+def load_geojson(path: str | Path, frame: LocalFrame) -> BaseGeometry:
+    data = read_limited(path)
+    try:
+        obj = json.loads(data)
+    except RecursionError:
+        raise GeoJsonError("not JSON this program can read: nested too deep") from None
+    except ValueError as err:  # JSONDecodeError, not UTF-8, an integer of 5000 digits
+        raise GeoJsonError(f"not JSON: {str(err).split(';')[0]}") from None
+    try:
+        return geojson_to_enu(obj, frame)
+    except RecursionError:  # collections in collections, hundreds deep
+        raise GeoJsonError("GeometryCollections or Features nested too deep") from None

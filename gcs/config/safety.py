@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
-
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import Field, NonNegativeFloat, model_validator
 
 from gcs.config.base import Altitude, Strict
 from gcs.config.limits import MAX_ALTITUDE_M, MAX_COORDINATE_M

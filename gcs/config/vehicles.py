@@ -3,16 +3,13 @@
 
 from __future__ import annotations
 
-import math
-from collections import Counter
-from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, model_validator
 
-from sim_backend.faults import Faults
 from gcs.config.base import Altitude, ChargeTime, Point, Speed, Strict, VehicleKind, Velocity
 from gcs.config.limits import MAX_ALTITUDE_M, MAX_PHYSICS_HZ, MAX_SUBSTEPS, MAX_UAVS, MIN_ORIGIN_ALT_M
+from sim_backend.faults import Faults
 
 
 class UsvConfig(Strict):

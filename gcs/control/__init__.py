@@ -1,4 +1,12 @@
-"""Controllers: each maps tracking errors to velocity commands, one row per UAV."""
+"""Controllers: each maps tracking errors to velocity commands, one row per UAV.
+
+- ``basis``: the Fourier basis of eq. (7); ``fatii``: FATII, eq. (11); ``proportional``:
+  u = -k e; ``tvd``: TVD-C and fatii_ff; ``model_based``: for vehicles whose velocity loop lags;
+  ``response``: a vehicle's response to setpoints, as a model; ``saturation``, ``latency``.
+- ``Controller`` (below): the interface the fleet manager calls; ``make_controller`` builds one.
+
+Part of the core: imports numpy, scipy and numba, nothing else of gcs.
+"""
 
 from __future__ import annotations
 

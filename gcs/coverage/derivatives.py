@@ -34,7 +34,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -43,9 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gcs.coverage.density import Gaussian
 from gcs.coverage.integrals import _INV_SQRT_2PI, _cdf_difference
-
-if TYPE_CHECKING:
-    from gcs.coverage.cvt import CVTResult
+from gcs.coverage.voronoi import Tessellation
 
 BoundaryVelocity = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
@@ -197,8 +195,18 @@ def polygon_velocity(vertices: ArrayLike, velocities: ArrayLike) -> BoundaryVelo
     return velocity
 
 
+class Evaluation(Protocol):
+    """What the derivatives need of a CVT evaluation (``gcs.coverage.cvt.CVTResult`` has it)."""
+
+    points: NDArray[np.float64]  # (n, 2) the sites
+    tessellation: Tessellation | None  # the cells' boundary segments
+    mass: NDArray[np.float64]  # (n,) m_i
+    raw_centroid: NDArray[np.float64]  # (n, 2) M_i / m_i
+    distinct: NDArray[np.intp] | None  # the sites' rows without coincident repeats (None: all)
+
+
 def centroid_derivatives(
-    result: CVTResult,
+    result: Evaluation,
     density: Gaussian,
     mean_velocity: ArrayLike = (0.0, 0.0),
     boundary_velocity: BoundaryVelocity | None = None,

@@ -15,11 +15,7 @@ Outlines with holes are not interpolated (a hole has no partner to move to): giv
 
 from __future__ import annotations
 
-import json
-import os
-import stat
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,11 +23,11 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from gcs.config import MAX_FRAME_VERTICES, MAX_GEOJSON_BYTES, MAX_REGION_VERTICES
 from gcs.coverage.derivatives import BoundaryVelocity, polygon_velocity
 from gcs.coverage.region import outline_of_ring, repair
 from gcs.coverage.voronoi import Outline, Region
 from gcs.geodesy import LocalFrame
+from gcs.outline_limits import MAX_FRAME_VERTICES, MAX_REGION_VERTICES
 
 
 class GeoJsonError(ValueError):
@@ -117,43 +113,6 @@ def enu_to_geojson(geometry: BaseGeometry, frame: LocalFrame, properties: dict[s
     else:
         body = {"type": "MultiPolygon", "coordinates": [polygon(p) for p in parts]}
     return {"type": "Feature", "properties": properties or {}, "geometry": body}
-
-
-def read_limited(path: str | Path, max_bytes: int = MAX_GEOJSON_BYTES) -> bytes:
-    """The bytes of a regular file of at most ``max_bytes`` (reading at most one more): a
-    device or a pipe (/dev/zero took 15 GB) or a huge file is a ``GeoJsonError``."""
-    try:
-        # O_NONBLOCK: a FIFO opens at once (to be refused) instead of waiting for a writer.
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except (OSError, ValueError) as err:  # ValueError: a NUL in the path
-        raise GeoJsonError(f"cannot be read: {getattr(err, 'strerror', None) or err}") from None
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
-        os.close(fd)
-        what = "is a directory" if stat.S_ISDIR(mode) else "not a regular file (a device, a pipe or a socket)"
-        raise GeoJsonError(f"cannot be read: {what}")
-    with os.fdopen(fd, "rb") as stream:
-        try:
-            data = stream.read(max_bytes + 1)
-        except OSError as err:
-            raise GeoJsonError(f"cannot be read: {err.strerror or err}") from None
-    if len(data) > max_bytes:
-        raise GeoJsonError(f"larger than the limit of {max_bytes >> 20} MiB for a GeoJSON file")
-    return data
-
-
-def load_geojson(path: str | Path, frame: LocalFrame) -> BaseGeometry:
-    data = read_limited(path)
-    try:
-        obj = json.loads(data)
-    except RecursionError:
-        raise GeoJsonError("not JSON this program can read: nested too deep") from None
-    except ValueError as err:  # JSONDecodeError, not UTF-8, an integer of 5000 digits
-        raise GeoJsonError(f"not JSON: {str(err).split(';')[0]}") from None
-    try:
-        return geojson_to_enu(obj, frame)
-    except RecursionError:  # collections in collections, hundreds deep
-        raise GeoJsonError("GeometryCollections or Features nested too deep") from None
 
 
 class StaticRegion:

@@ -435,7 +435,11 @@ def _small_tessellation(sites, ra, re):
     Same steps as the arrays' path: each pair's bisector interval [s_lo, s_hi] bounded by every
     other site, cut where it crosses the region's edges, pieces kept whose midpoint is inside
     (even-odd rule over every ring's edges); then the region's edges cut at those crossings, each
-    piece owned by its nearest site. Returns (pa, pb, owner, va, vb, left, right)."""
+    piece owned by its nearest site. Returns (pa, pb, owner, va, vb, left, right).
+
+    Long on purpose: one compiled pass over the pairs, the candidates and the region's edges, its
+    intermediate arrays shared by the steps; split into functions, each would allocate and loop
+    its own (the paper's n = 8 spends most of its coverage step here, docs/performance.md)."""
     n, r_count = sites.shape[0], ra.shape[0]
     pairs = n * (n - 1) // 2
     pi_ = np.empty(pairs, np.int64)

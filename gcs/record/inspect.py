@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from gcs.recording import read_run
-from gcs.summary import RunArrays, summarize
+from gcs.record.reader import read_run
+from gcs.record.summary import RunArrays, summarize
 
 
 def inspect_recording(path: str | Path) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from rich.table import Table
 from rich.text import Text
 
 from gcs.battery import Phase
-from gcs.fleet import Event, TickRecord
+from gcs.mission import Event, TickRecord
 
 REFRESH_S = 0.25
 EVENTS_SHOWN = 6

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -25,8 +26,8 @@ from matplotlib.collections import LineCollection
 from numpy.typing import NDArray
 
 from gcs.battery import Phase
-from gcs.inspection import inspect_recording
-from gcs.recording import RecordedRun, read_maps, read_run
+from gcs.record.inspect import inspect_recording
+from gcs.record.reader import MapFrame, RecordedRun, read_maps, read_run
 
 ACTUAL = "black"  # the paper's colours: actual positions black, desired red, after a change green
 DESIRED = "#d62728"
@@ -95,7 +96,7 @@ def plot_map(path: str | Path, out: str | Path, at: Sequence[float] | None = Non
     moments = list(at) if at else key_moments(run)
     frames = read_maps(path, moments, run)
     config = yaml.safe_load(run.config) if run.config else {}
-    sx, sy = _sigma(config)
+    sigma = _sigma(config)
     changes = reconfigurations(run)
     settle = float(run.info.get("settle_s", 5.0))
     ids = list(run.info["uavs"])
@@ -107,69 +108,10 @@ def plot_map(path: str | Path, out: str | Path, at: Sequence[float] | None = Non
     lo, hi = every.min(axis=0), every.max(axis=0)
     pad = 0.05 * (hi - lo).max()
     lo, hi = lo - pad, hi + pad
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
     panels: list[Panel] = []
     for ax, frame in zip(axes.flat, frames, strict=False):
-        tick = int(np.argmin(np.abs(run.t - frame.t)))
-        covering = run.state["covering"][tick].astype(bool)
-        airborne_or_home = ~covering
         reconfigured = any(0.0 <= frame.t - c <= settle for c in changes)
-        # the density: shading and its 1, 2 and 3 sigma ellipses around the USV
-        if np.all(np.isfinite(frame.usv)):
-            u = ((gx - frame.usv[0]) / sx) ** 2 + ((gy - frame.usv[1]) / sy) ** 2
-            ax.contourf(gx, gy, np.exp(-0.5 * u), levels=12, cmap="Blues", alpha=0.35, zorder=0)
-            ax.contour(gx, gy, u, levels=[1.0, 4.0, 9.0], colors=[USV], linewidths=0.5, alpha=0.6, zorder=1)
-        for ring in frame.region:
-            ax.plot(ring[:, 0], ring[:, 1], color=REGION, lw=1.6, zorder=2)
-        if frame.cells.size:
-            ax.add_collection(LineCollection(frame.cells, colors="#444444", linewidths=0.7, zorder=3))
-        x, y = run.state["x"][tick], run.state["y"][tick]
-        owner = frame.target_owner if frame.target_owner.size == frame.targets.shape[0] else np.arange(0)
-        is_centroid = covering[owner] if owner.size else np.zeros(0, bool)
-        colour = DESIRED_AFTER if reconfigured else DESIRED
-        ax.scatter(
-            *frame.targets[is_centroid].T,
-            s=40,
-            marker="o",
-            facecolors="none",
-            edgecolors=colour,
-            lw=1.6,
-            zorder=5,
-            label="desired (after a change)" if reconfigured else "desired (centroid)",
-        )
-        ax.scatter(x[covering], y[covering], s=18, color=ACTUAL, zorder=6, label="actual")
-        if airborne_or_home.any():
-            ax.scatter(
-                x[airborne_or_home],
-                y[airborne_or_home],
-                s=30,
-                marker="s",
-                facecolors="none",
-                edgecolors=AWAY,
-                zorder=4,
-                label="away (charging)",
-            )
-            for row in np.flatnonzero(airborne_or_home):
-                phase = Phase(int(run.state["phase"][tick, row])).label
-                ax.annotate(
-                    f"{ids[row]} {phase}",
-                    (x[row], y[row]),
-                    fontsize=6,
-                    color=AWAY,
-                    xytext=(3, -8),
-                    textcoords="offset points",
-                )
-        if np.all(np.isfinite(frame.usv)):
-            ax.scatter(*frame.usv, s=70, marker="^", color=USV, zorder=7, label="USV")
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.tick_params(labelsize=7)
-        title = f"t = {frame.t:.1f} s, {int(covering.sum())} covering"
-        if airborne_or_home.any():
-            title += f", {int(airborne_or_home.sum())} away"
-        ax.set_title(title + (" (reconfigured)" if reconfigured else ""), fontsize=10)
-        panels.append(Panel(frame.t, int(covering.sum()), int(airborne_or_home.sum()), reconfigured))
+        panels.append(_draw_panel(ax, run, frame, ids, sigma, (lo, hi), reconfigured))
     for ax in list(axes.flat)[len(frames) :]:
         ax.axis("off")
     handles, labels = {}, {}
@@ -184,6 +126,72 @@ def plot_map(path: str | Path, out: str | Path, at: Sequence[float] | None = Non
     fig.savefig(out, dpi=DPI)
     plt.close(fig)
     return panels
+
+
+def _draw_panel(
+    ax: Any,
+    run: RecordedRun,
+    frame: MapFrame,
+    ids: list[str],
+    sigma: tuple[float, float],
+    view: tuple[NDArray[np.float64], NDArray[np.float64]],
+    reconfigured: bool,
+) -> Panel:
+    """One panel of the map: the density, the flood, the cells, the UAVs, their targets, the USV."""
+    (lo, hi), (sx, sy) = view, sigma
+    tick = int(np.argmin(np.abs(run.t - frame.t)))
+    covering = run.state["covering"][tick].astype(bool)
+    airborne_or_home = ~covering
+    # the density: shading and its 1, 2 and 3 sigma ellipses around the USV
+    if np.all(np.isfinite(frame.usv)):
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
+        u = ((gx - frame.usv[0]) / sx) ** 2 + ((gy - frame.usv[1]) / sy) ** 2
+        ax.contourf(gx, gy, np.exp(-0.5 * u), levels=12, cmap="Blues", alpha=0.35, zorder=0)
+        ax.contour(gx, gy, u, levels=[1.0, 4.0, 9.0], colors=[USV], linewidths=0.5, alpha=0.6, zorder=1)
+    for ring in frame.region:
+        ax.plot(ring[:, 0], ring[:, 1], color=REGION, lw=1.6, zorder=2)
+    if frame.cells.size:
+        ax.add_collection(LineCollection(frame.cells, colors="#444444", linewidths=0.7, zorder=3))
+    x, y = run.state["x"][tick], run.state["y"][tick]
+    owner = frame.target_owner if frame.target_owner.size == frame.targets.shape[0] else np.arange(0)
+    is_centroid = covering[owner] if owner.size else np.zeros(0, bool)
+    colour = DESIRED_AFTER if reconfigured else DESIRED
+    ax.scatter(
+        *frame.targets[is_centroid].T,
+        s=40,
+        marker="o",
+        facecolors="none",
+        edgecolors=colour,
+        lw=1.6,
+        zorder=5,
+        label="desired (after a change)" if reconfigured else "desired (centroid)",
+    )
+    ax.scatter(x[covering], y[covering], s=18, color=ACTUAL, zorder=6, label="actual")
+    if airborne_or_home.any():
+        _draw_away(ax, run, tick, ids, x, y, airborne_or_home)
+    if np.all(np.isfinite(frame.usv)):
+        ax.scatter(*frame.usv, s=70, marker="^", color=USV, zorder=7, label="USV")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=7)
+    title = f"t = {frame.t:.1f} s, {int(covering.sum())} covering"
+    if airborne_or_home.any():
+        title += f", {int(airborne_or_home.sum())} away"
+    ax.set_title(title + (" (reconfigured)" if reconfigured else ""), fontsize=10)
+    return Panel(frame.t, int(covering.sum()), int(airborne_or_home.sum()), reconfigured)
+
+
+def _draw_away(ax: Any, run: RecordedRun, tick: int, ids: list[str], x: Any, y: Any, away: Any) -> None:
+    """The UAVs not covering, each labelled with its phase."""
+    ax.scatter(
+        x[away], y[away], s=30, marker="s", facecolors="none", edgecolors=AWAY, zorder=4, label="away (charging)"
+    )
+    for row in np.flatnonzero(away):
+        phase = Phase(int(run.state["phase"][tick, row])).label
+        ax.annotate(
+            f"{ids[row]} {phase}", (x[row], y[row]), fontsize=6, color=AWAY, xytext=(3, -8), textcoords="offset points"
+        )
 
 
 _EVENT_STYLE = {

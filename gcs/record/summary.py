@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from gcs.battery import Phase
+from gcs.safety import ALTITUDE_GAP_M
 
 
 @lru_cache(maxsize=65)
@@ -91,7 +92,6 @@ class RunArrays:
     band_out: NDArray[np.float64] | None = None  # m outside the altitude band
 
 
-ALTITUDE_GAP_M = 3.0  # two UAVs at least this far apart in altitude are apart, whatever the plane says
 PHASES = len(Phase)
 MAX_PHASED_UAVS = 64  # closest approaches per pair of phases up to this fleet size; per pair beyond
 PAIR_INDEX: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}  # n -> np.triu_indices(n, 1)
@@ -487,3 +487,56 @@ def summarize(
             None if run.band_out is None else run.band_out[k],
         )
     return metrics.summary(**meta)
+
+
+def _span(counts: dict[str, Any]) -> str:
+    return "none (no tick)" if counts["min"] is None else f"{counts['min']}..{counts['max']}"
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The one-screen summary printed at the end of a run (and by ``gcs inspect``)."""
+    te = summary["tracking_error_m"]
+
+    def m(value: float | None, unit: str = " m") -> str:
+        return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.4f}{unit}"
+
+    air, cover, cost = summary["airborne"], summary["covering"], summary["coverage_cost"]
+    speedup = summary["sim_time_s"] / max(summary["wall_time_s"], 1e-9)
+    lines = [
+        f"gcs run: {summary['mode']}, controller {summary['controller']}, {summary['uavs']} UAVs"
+        + ("  [interrupted]" if summary.get("interrupted") else ""),
+        f"  simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s wall"
+        f" ({speedup:.0f}x real time), {summary['ticks']} ticks",
+        f"  tracking error  settled rms {m(te['settled_rms'])}   settled max {m(te['settled_max'])}"
+        f"   final max {m(te['final_max'])}"
+        + (f"   first arrival {te['first_arrival_s']:.1f} s" if te.get("first_arrival_s") is not None else ""),
+        f"  airborne        {_span(air)}   covering {_span(cover)}"
+        + (f" (mean {cover['mean']:.2f})" if cover["mean"] is not None else ""),
+        f"  coverage cost   mean {m(cost['mean'], '')}   final {m(cost['final'], ' m^2')}",
+        f"  min separation  {m(summary['min_separation_m'])}"
+        f"   max command {m(summary['max_command_speed_mps'], ' m/s')}"
+        f"   outside region {summary['time_outside_region_s']:.2f} s",
+    ]
+    battery = summary.get("battery") or {}
+    bound = battery.get("bound")
+    if bound and battery.get("policy") != "schedule" and cover["mean"] is not None:
+        low = battery.get("min_soc_airborne")
+        ratio = cover["mean"] / bound["covering"] if bound["covering"] else float("nan")
+        lines.append(
+            f"  battery         {battery['policy']}: covering mean {cover['mean']:.2f} of bound"
+            f" {bound['covering']:.2f} ({100 * ratio:.0f}%)"
+            f"   lowest in air {'n/a' if low is None else f'{100 * low:.0f}%'}   critical {battery['critical']}"
+        )
+    late, skipped = summary.get("late_ticks"), summary.get("skipped_ticks")
+    if late or skipped:  # the loop did not keep its period (only over MAVLink)
+        lines.append(
+            f"  pacing          late ticks {'n/a' if late is None else late} (over half a period)"
+            f"   skipped ticks {skipped or 0} (to end on time)"
+        )
+    kinds: dict[str, int] = {}
+    for event in summary["events"]:
+        kinds[event["kind"]] = kinds.get(event["kind"], 0) + 1
+    if kinds:
+        lines.append("  events          " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
+    lines.append(f"  recording       {summary['rrd']}")
+    return "\n".join(lines)

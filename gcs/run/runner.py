@@ -1,45 +1,49 @@
-"""``gcs run``: build the fleet from a fleet file, fly it tick by tick, record it, summarise it."""
+"""``gcs run``: build the fleet from a fleet file, fly it tick by tick, record it, summarise it.
+
+``run_fleet`` in four steps: build (gcs.run.build: backend, flood, controller, scheduler, fence,
+fleet manager, recorder), get ready (the backend's preflight: take-off, for MAVLink), fly (the
+loop: one ``FleetManager.tick`` per period, its record to the recording, the metrics and the
+live view) and wind down (every vehicle told to hold, the recording and the summary written
+whole, whatever ended the run).
+"""
 
 from __future__ import annotations
 
+import io
 import json
-import math
-import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
-from datetime import datetime
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import Any, TextIO
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
 
-from gcs import __version__
-from gcs.battery import (
-    BasePlan,
-    ChargeModel,
-    NaiveScheduler,
-    PowerModel,
-    Scheduler,
-    ScheduleScheduler,
-    SocScheduler,
-)
 from gcs.config import FleetConfig, dump_fleet
-from gcs.control import Controller, make_controller
-from gcs.fleet import Event, FleetManager, TickRecord
-from gcs.live import RunView
-from gcs.recording import Recorder, RecordingWriteError
-from gcs.regions import build_fence, build_region
-from gcs.summary import RunMetrics
+from gcs.config.regions import build_fence, build_region
+from gcs.mission import Event, FleetManager, TickRecord
+from gcs.record.live import RunView
+from gcs.record.summary import RunMetrics
+from gcs.record.writer import Recorder, RecordingWriteError
+from gcs.run.build import (
+    battery_base,
+    build_controller,
+    default_rrd_path,
+    display_available,
+    make_backend,
+    make_scheduler,
+    run_info,
+    stopping_of,
+)
+from gcs.run.warmup import INTERRUPTED, mock_copy
+from gcs.safety.fence import Fence
 from gcs.vehicles.base import Backend, PreflightError
-from gcs.warmup import compile_kernels
 
 # The recording is pushed to disk this often (simulated or flown seconds): what a kill -9 can lose,
 # for the first two minutes; then a sixtieth of the mission so far, up to MAX_FLUSH_S.
@@ -81,120 +85,6 @@ class _NoRecording:
         pass
 
 
-def display_available() -> bool:
-    """Whether a viewer window could open here."""
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def default_rrd_path(config: FleetConfig, mock: bool) -> Path:
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{stamp}-{'mock' if mock else 'mavlink'}-{config.controller.kind}.rrd"
-
-
-def battery_base(config: FleetConfig) -> dict[str, Any]:
-    """The numbers the covering bound needs (kept in the recording, for gcs inspect)."""
-    b, u = config.battery, config.usv
-    return {
-        "policy": b.policy,
-        "capacity_wh": b.capacity_wh,
-        "hover_w": b.hover_w,
-        "reserve": b.reserve,
-        "charge_time_s": u.charge_time_s,
-        "swap_time_s": u.swap_time_s,
-        "pads": u.pads,
-    }
-
-
-def make_scheduler(config: FleetConfig) -> Scheduler:
-    b, u = config.battery, config.usv
-    plan = BasePlan(
-        power=PowerModel(b.capacity_wh, b.hover_w, b.drag),
-        charge=ChargeModel(u.charge_time_s, u.swap_time_s),
-        pads=u.pads,
-        reserve=b.reserve,
-        margin=b.margin,
-        transit_speed=config.transit.speed,
-        descent_rate=config.transit.descent_rate,
-    )
-    if b.policy == "soc":
-        return SocScheduler(plan, min_airborne=b.min_airborne, early_soc=b.early_soc, target_airborne=b.target_airborne)
-    if b.policy == "naive":
-        return NaiveScheduler(plan, threshold=b.naive_threshold)
-    return ScheduleScheduler(b.schedule, plan)
-
-
-def build_controller(config: FleetConfig, dt: float, mavlink: bool) -> Controller:
-    """The fleet file's controller; model_based's vehicle models measured on the profiles' plant."""
-    c = config.controller
-    models = None
-    if c.kind == "model_based":
-        from sim_backend.response import fleet_models
-
-        models = fleet_models(config, dt, mavlink)
-        if c.latency_s > 0.0:  # what the vehicles do, seen through the links
-            models = {uav: replace(m, response=m.response.delayed(c.latency_s)) for uav, m in models.items()}
-    return make_controller(
-        c.kind,
-        c.k,
-        c.basis.n,
-        c.basis.period,
-        mass_gain=c.mass_gain,
-        basis_amplitude=c.basis.amplitude,
-        dt=dt,
-        models=models,
-        accel=c.accel,
-        memory_s=c.memory_s,
-        coupling_m=min(config.density.sigma),
-    )
-
-
-def stopping_of(
-    config: FleetConfig, dt: float, mavlink: bool
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Each UAV's response tail (n, L - 1: the share of a setpoint still to come m ticks on),
-    acceleration limit (n,) and top speed (n,), for separation (gcs.separation) and the commands'
-    cap: from the vehicle model of its profile (what model_based plans with), delayed by
-    ``controller.latency_s`` (the positions' age) as model_based's is."""
-    from sim_backend.response import fleet_models
-
-    models = fleet_models(config, dt, mavlink)
-    latency = config.controller.latency_s
-    tails = [
-        (models[u.id].response.delayed(latency) if latency > 0.0 else models[u.id].response).tail for u in config.uavs
-    ]
-    tail = np.zeros((len(tails), max(1, max(t.size for t in tails))))
-    for row, t in enumerate(tails):
-        tail[row, : t.size] = t
-    accel = np.array([models[u.id].accel for u in config.uavs], dtype=float)
-    return tail, accel, np.array([models[u.id].top_speed for u in config.uavs], dtype=float)
-
-
-def model_based_gains(config: FleetConfig, controller: Any, mavlink: bool) -> dict[str, dict[str, Any]]:
-    """Per UAV: the vehicle model model_based plans with, its gain k (1/s) and its command's
-    acceleration limit (m/s^2; None: none)."""
-    out: dict[str, dict[str, Any]] = {}
-    for i, uav in enumerate(config.uavs):
-        accel = controller.command_accel(uav.id)
-        out[uav.id] = {
-            "model": config.uav_model(i, mavlink),
-            "k": round(controller.gain(uav.id), 6),
-            "accel": round(accel, 6) if math.isfinite(accel) else None,
-        }
-    return out
-
-
-def make_backend(config: FleetConfig, options: RunOptions) -> Backend:
-    if options.mock:
-        from gcs.vehicles.mock import MockBackend
-
-        return MockBackend(config, options.source)
-    from gcs.vehicles.mavlink.backend import MavlinkBackend
-
-    return MavlinkBackend(config, options.source)
-
-
 class _Stop:
     """Set by SIGINT/SIGTERM; the loop finishes its tick, then writes everything and exits 130."""
 
@@ -220,10 +110,19 @@ def _signals_to(handler: _Stop) -> Iterator[None]:
             signal.signal(sig, old)
 
 
+def compile_kernels(config: FleetConfig) -> tuple[float, bool]:
+    """Fly ``mock_copy(config)`` once, quietly, unrecorded (gcs.run.warmup): the seconds it took
+    (most of them compiling where numba's cache is empty; a fraction of a second where it is
+    full), and whether SIGINT or SIGTERM stopped it (the run it precedes must not start then)."""
+    started = time.perf_counter()
+    _, status = run_fleet(mock_copy(config), RunOptions(mock=True, quiet=True, record=False), out=io.StringIO())
+    return time.perf_counter() - started, status == INTERRUPTED
+
+
 def _compile_first(config: FleetConfig, out: TextIO, quiet: bool) -> None:
-    """gcs.warmup: the numeric kernels through their first call on the mock, before a real fleet
-    depends on the loop's timing. A warm-up that fails is said and skipped, never the run's end;
-    one stopped by a signal ends the run before anything is connected (exit 130)."""
+    """gcs.run.warmup: the numeric kernels through their first call on the mock, before a real
+    fleet depends on the loop's timing. A warm-up that fails is said and skipped, never the run's
+    end; one stopped by a signal ends the run before anything is connected (exit 130)."""
     try:
         took, interrupted = compile_kernels(config)
     except Exception as exc:
@@ -241,6 +140,232 @@ def _compile_first(config: FleetConfig, out: TextIO, quiet: bool) -> None:
         )
 
 
+def _warn(text: str) -> None:
+    print(f"gcs: warning: {text}", file=sys.stderr)
+
+
+class _Run:
+    """One run of ``run_fleet``: what it is built of, and what it has done so far."""
+
+    def __init__(self, config: FleetConfig, options: RunOptions, out: TextIO) -> None:
+        self.config, self.options = config, options
+        self.duration = options.duration if options.duration is not None else config.run.duration
+        self.dt = 1.0 / config.run.rate_hz
+        self.ticks = max(1, round(self.duration * config.run.rate_hz))
+        self.backend: Backend = make_backend(config, options.mock, options.source)
+        mavlink = not options.mock
+        region = build_region(config, self.duration)
+        controller = build_controller(config, self.dt, mavlink=mavlink)
+        scheduler = make_scheduler(config)
+        for warning in scheduler.warnings:
+            _warn(warning)
+        self.fence = build_fence(config)
+        self._check_boat(self.fence)
+        stopping = stopping_of(config, self.dt, mavlink)
+        self.fleet = FleetManager(config, self.backend, controller, scheduler, region, stopping, fence=self.fence)
+        self.rrd = options.rrd or default_rrd_path(config, options.mock)
+        self.ids = [u.id for u in config.uavs]
+        info = run_info(config, self.backend.mode, self.dt, self.fence, controller, mavlink)
+        self.recorder = self._recorder(info)
+        self.metrics = RunMetrics(
+            settle_s=config.run.settle_s,
+            dt=self.dt,
+            arrival_m=config.run.arrival_m,
+            min_separation_m=config.safety.min_separation_m,
+        )
+        self.events: list[Event] = []
+        self.stop = _Stop()
+        self.interrupted = False
+        self.skipped = 0  # ticks the loop skipped to stay on time (MAVLink; never the mock)
+        self.not_ready: str | None = None  # why the fleet never got ready (the preflight gave up)
+        self.recording_error: RecordingWriteError | None = None
+        self.progress = RunView(
+            out, self.ticks, self.duration, self.backend.mode, enabled=not options.quiet, live=options.live
+        )
+        self.started = time.perf_counter()
+        self.wall = 0.0
+        self.late = 0
+        self.links: dict[str, Any] | None = None
+
+    def _check_boat(self, fence: Fence | None) -> None:
+        if fence is not None and fence.fixed is not None:
+            boat = self.config.usv.start
+            if not shapely.contains_xy(fence.fixed, boat[0], boat[1]):
+                _warn(
+                    f"the boat starts outside the fence (safety.fence.geojson) at {boat}: UAVs sent"
+                    " to it hold at the fence"
+                )
+
+    def _recorder(self, info: dict[str, Any]) -> Recorder | _NoRecording:
+        options, dt, rrd = self.options, self.dt, self.rrd
+        viewer = options.viewer and display_available()
+        if options.viewer and not viewer:
+            print(
+                f"gcs: --viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset), so no live viewer;"
+                f" the recording is still written: open it with `rerun {rrd}` where there is one",
+                file=sys.stderr,
+            )
+        if not options.record:
+            return _NoRecording()
+        return Recorder(
+            rrd,
+            info,
+            dump_fleet(self.config),
+            flush_every=min(MAX_BATCH_TICKS, max(1, round(MAX_FLUSH_S / dt))),
+            flush_every_s=FLUSH_EVERY_S,
+            max_flush_s=MAX_FLUSH_S,
+            sigma=self.config.density.sigma,
+            viewer=viewer,
+            # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
+            # time cannot: there a batch the writer has no room for is dropped, and counted.
+            wait_for_writer=options.mock,
+            # The footer's manifest in memory is nothing for a mock run of minutes; a long or a
+            # live run gets it afterwards (add_footer), so that its memory stays flat.
+            inline_footer=options.mock and self.duration <= INLINE_FOOTER_MAX_S,
+        )
+
+    def get_ready(self) -> None:
+        """The backend's preflight (take-off over MAVLink), and what was said while it ran."""
+        config, progress, stop = self.config, self.progress, self.stop
+        altitudes = {uav: config.uav_altitude(i) for i, uav in enumerate(self.ids)}
+        try:
+            self.backend.preflight(
+                altitudes,
+                config.mavlink.ready_timeout_s,
+                progress.note,
+                stop=lambda: stop.requested,
+                show=progress.waiting,
+            )
+        except PreflightError as exc:  # the run ends here, with its records: not a traceback
+            self.not_ready = f"the fleet did not become ready: {exc}"
+        # What was said while getting ready, at when it was said (before the mission: t < 0).
+        said = [Event(round(t, 3), uav, kind, detail) for t, uav, kind, detail in self.backend.drain_preflight_events()]
+        self.events += said
+        self.recorder.add_events(said)
+        for event in said:
+            progress.event(event)
+        if self.not_ready is None and not stop.requested:
+            self.backend.start_mission()
+
+    def fly(self, on_tick: Callable[[TickRecord], None] | None) -> None:
+        """The loop: a tick per period until the mission's end, an interrupt or a preflight that
+        gave up."""
+        backend, dt, ticks = self.backend, self.dt, self.ticks
+        self.started = time.perf_counter()
+        k, last = 0, -1
+        while self.not_ready is None and k < ticks:
+            if self.stop.requested:
+                self.interrupted = True
+                break
+            t = k * dt
+            # After skipped ticks, this one spans all the time since the last (waypoints,
+            # c_dot and the controllers' integration are per second, not per tick).
+            record = self.fleet.tick(t, dt if k == last + 1 else (k - last) * dt)
+            last = k
+            self._take(record, k, on_tick)
+            # A loop more than a period behind goes on with the next deadline ahead, so that
+            # the mission ends on time (only a wall-clock backend ever skips).
+            following = backend.next_tick(k + 1)
+            if following == k + 1:
+                backend.advance_to(t + dt)
+            else:
+                self.skipped += min(following, ticks) - (k + 1)
+                backend.advance_to(min(following, ticks) * dt)
+            k = following
+        self.interrupted = self.interrupted or (self.stop.requested and self.not_ready is None)
+
+    def _take(self, record: TickRecord, k: int, on_tick: Callable[[TickRecord], None] | None) -> None:
+        """A tick's record to the recording, the metrics, the events and the live view."""
+        self.recorder.add_tick(record)
+        self.metrics.add(
+            record.t,
+            record.covering,
+            record.airborne,
+            record.error,
+            record.position,
+            np.hypot(record.command[:, 0], record.command[:, 1]),
+            record.inside,
+            record.coverage_cost,
+            record.soc,
+            record.altitude,
+            record.phase,
+            record.fence_out,
+            record.band_out,
+        )
+        for event in record.events:
+            self.events.append(event)
+            self.progress.event(event)
+            if event.kind in ("late_ticks", "latency"):  # a rate or a link the loop cannot take
+                _warn(event.detail)
+        if on_tick is not None:
+            on_tick(record)
+        self.progress.update(k + 1, record)
+
+    def wind_down(self) -> None:
+        """Every vehicle told to hold, the recording written whole and closed, the backend closed."""
+        self.fleet.hold_all()
+        self.backend.hold_all_and_wait()
+        self.recorder.drain()  # what is queued is written: the wall time includes the recording
+        self.wall = time.perf_counter() - self.started
+        self.late = int(self.backend.late_ticks)
+        self.links = self.backend.link_report()  # what the links dropped (MAVLink; None on the mock)
+        end: dict[str, Any] = {
+            "wall_time_s": self.wall,
+            "ticks": self.metrics.ticks,
+            "interrupted": self.interrupted,
+            "late_ticks": self.late,
+            "skipped_ticks": self.skipped,
+        }
+        if self.links is not None:
+            end["links"] = json.dumps(self.links)
+        try:
+            self.recorder.close(end)
+        except RecordingWriteError as exc:  # the vehicles and the summary first; said below
+            self.recording_error = exc
+        self.backend.close()
+        self.progress.done()
+
+    def conclude(self) -> tuple[dict[str, Any], int]:
+        """The summary (written where asked) and the exit status."""
+        recorder, options = self.recorder, self.options
+        if recorder.dropped_event is not None:
+            self.events.append(recorder.dropped_event)
+            _warn(f"the recording: {recorder.dropped_event.detail}")
+        if recorder.footer_warning is not None:  # the file is whole; a viewer opens it more slowly
+            _warn(
+                f"the recording has no footer ({recorder.footer_warning});"
+                f" `rerun rrd optimize {self.rrd} -o OUT.rrd` adds one"
+            )
+        summary = self.metrics.summary(
+            ids=self.ids,
+            mode=self.backend.mode,
+            controller=self.config.controller.kind,
+            uavs=len(self.ids),
+            events=[e.as_dict() for e in self.events],
+            wall_time_s=self.wall,
+            rrd=str(self.rrd) if options.record else None,
+            interrupted=self.interrupted,
+            battery_base=battery_base(self.config),
+            late_ticks=self.late,
+            skipped_ticks=self.skipped,
+            fence=self.fence.describe() if self.fence is not None else None,
+        )
+        if self.links is not None:
+            summary["links"] = self.links
+        if self.not_ready is not None:
+            summary["error"] = self.not_ready
+        if options.summary is not None:
+            options.summary.parent.mkdir(parents=True, exist_ok=True)
+            options.summary.write_text(json.dumps(summary, indent=2) + "\n")
+        if self.not_ready is not None:
+            print(f"gcs: error: {self.not_ready}", file=sys.stderr)
+            return summary, 1
+        if self.recording_error is not None:  # the run itself went on; its record is not whole: status 1
+            print(f"gcs: error: {self.recording_error}", file=sys.stderr)
+            return summary, 1
+        return summary, (INTERRUPTED if self.interrupted else 0)
+
+
 def run_fleet(
     config: FleetConfig,
     options: RunOptions,
@@ -250,261 +375,11 @@ def run_fleet(
     """Fly ``config`` to the end (or to an interrupt); returns the summary and the exit status."""
     if not options.mock:  # before any link is up: a kernel compiled mid-mission holds the loop
         _compile_first(config, out, options.quiet)
-    duration = options.duration if options.duration is not None else config.run.duration
-    dt = 1.0 / config.run.rate_hz
-    ticks = max(1, round(duration * config.run.rate_hz))
-    backend = make_backend(config, options)
-    region = build_region(config, duration)
-    c = config.controller
-    controller = build_controller(config, dt, mavlink=not options.mock)
-    scheduler = make_scheduler(config)
-    for warning in scheduler.warnings:
-        print(f"gcs: warning: {warning}", file=sys.stderr)
-    fence = build_fence(config)
-    if fence is not None and fence.fixed is not None:
-        boat = config.usv.start
-        if not shapely.contains_xy(fence.fixed, boat[0], boat[1]):
-            print(
-                f"gcs: warning: the boat starts outside the fence (safety.fence.geojson) at {boat}: UAVs sent"
-                " to it hold at the fence",
-                file=sys.stderr,
-            )
-    fleet = FleetManager(
-        config, backend, controller, scheduler, region, stopping_of(config, dt, not options.mock), fence=fence
-    )
-    rrd = options.rrd or default_rrd_path(config, options.mock)
-    ids = [u.id for u in config.uavs]
-    info = {
-        "mode": backend.mode,
-        "controller": c.kind,
-        "uavs": ids,
-        "dt": dt,
-        "settle_s": config.run.settle_s,
-        "arrival_m": config.run.arrival_m,
-        "rate_hz": config.run.rate_hz,
-        "seed": config.run.seed,
-        "gcs_version": __version__,
-        "battery_base": json.dumps(battery_base(config)),
-        "min_separation_m": config.safety.min_separation_m,
-    }
-    if fence is not None:
-        info["fence"] = json.dumps(fence.describe())
-    if c.kind == "model_based":  # the gains its models chose: the fleet file may give none
-        info["model_based"] = json.dumps(model_based_gains(config, controller, mavlink=not options.mock))
-    viewer = options.viewer and display_available()
-    if options.viewer and not viewer:
-        print(
-            f"gcs: --viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset), so no live viewer;"
-            f" the recording is still written: open it with `rerun {rrd}` where there is one",
-            file=sys.stderr,
-        )
-    recorder: Recorder | _NoRecording = _NoRecording()
-    if options.record:
-        recorder = Recorder(
-            rrd,
-            info,
-            dump_fleet(config),
-            flush_every=min(MAX_BATCH_TICKS, max(1, round(MAX_FLUSH_S / dt))),
-            flush_every_s=FLUSH_EVERY_S,
-            max_flush_s=MAX_FLUSH_S,
-            sigma=config.density.sigma,
-            viewer=viewer,
-            # Simulated time can wait for the writer (and a kill -9 then loses only the buffer); real
-            # time cannot: there a batch the writer has no room for is dropped, and counted.
-            wait_for_writer=options.mock,
-            # The footer's manifest in memory is nothing for a mock run of minutes; a long or a
-            # live run gets it afterwards (add_footer), so that its memory stays flat.
-            inline_footer=options.mock and duration <= INLINE_FOOTER_MAX_S,
-        )
-    metrics = RunMetrics(
-        settle_s=config.run.settle_s,
-        dt=dt,
-        arrival_m=config.run.arrival_m,
-        min_separation_m=config.safety.min_separation_m,
-    )
-    events: list[Event] = []
-    stop = _Stop()
-    interrupted = False
-    skipped = 0  # ticks the loop skipped to stay on time (MAVLink; never the mock)
-    not_ready: str | None = None  # why the fleet never got ready (the preflight gave up)
-    recording_error: RecordingWriteError | None = None
-    progress = RunView(out, ticks, duration, backend.mode, enabled=not options.quiet, live=options.live)
-    started = time.perf_counter()
+    run = _Run(config, options, out)
     try:
-        with _signals_to(stop):
-            altitudes = {uav: config.uav_altitude(i) for i, uav in enumerate(ids)}
-            try:
-                backend.preflight(
-                    altitudes,
-                    config.mavlink.ready_timeout_s,
-                    progress.note,
-                    stop=lambda: stop.requested,
-                    show=progress.waiting,
-                )
-            except PreflightError as exc:  # the run ends here, with its records: not a traceback
-                not_ready = f"the fleet did not become ready: {exc}"
-            # What was said while getting ready, at when it was said (before the mission: t < 0).
-            said = [Event(round(t, 3), uav, kind, detail) for t, uav, kind, detail in backend.drain_preflight_events()]
-            events += said
-            recorder.add_events(said)
-            for event in said:
-                progress.event(event)
-            if not_ready is None and not stop.requested:
-                backend.start_mission()
-            started = time.perf_counter()
-            k, last = 0, -1
-            while not_ready is None and k < ticks:
-                if stop.requested:
-                    interrupted = True
-                    break
-                t = k * dt
-                # After skipped ticks, this one spans all the time since the last (waypoints,
-                # c_dot and the controllers' integration are per second, not per tick).
-                record = fleet.tick(t, dt if k == last + 1 else (k - last) * dt)
-                last = k
-                recorder.add_tick(record)
-                metrics.add(
-                    record.t,
-                    record.covering,
-                    record.airborne,
-                    record.error,
-                    record.position,
-                    np.hypot(record.command[:, 0], record.command[:, 1]),
-                    record.inside,
-                    record.coverage_cost,
-                    record.soc,
-                    record.altitude,
-                    record.phase,
-                    record.fence_out,
-                    record.band_out,
-                )
-                for event in record.events:
-                    events.append(event)
-                    progress.event(event)
-                    if event.kind in ("late_ticks", "latency"):  # a rate or a link the loop cannot take
-                        print(f"gcs: warning: {event.detail}", file=sys.stderr)
-                if on_tick is not None:
-                    on_tick(record)
-                progress.update(k + 1, record)
-                # A loop more than a period behind goes on with the next deadline ahead, so that
-                # the mission ends on time (only a wall-clock backend ever skips).
-                following = backend.next_tick(k + 1)
-                if following == k + 1:
-                    backend.advance_to(t + dt)
-                else:
-                    skipped += min(following, ticks) - (k + 1)
-                    backend.advance_to(min(following, ticks) * dt)
-                k = following
-            interrupted = interrupted or (stop.requested and not_ready is None)
+        with _signals_to(run.stop):
+            run.get_ready()
+            run.fly(on_tick)
     finally:
-        fleet.hold_all()
-        backend.hold_all_and_wait()
-        recorder.drain()  # what is queued is written: the wall time includes the recording
-        wall = time.perf_counter() - started
-        late = int(backend.late_ticks)
-        links = backend.link_report()  # what the links dropped (MAVLink; None on the mock)
-        end: dict[str, Any] = {
-            "wall_time_s": wall,
-            "ticks": metrics.ticks,
-            "interrupted": interrupted,
-            "late_ticks": late,
-            "skipped_ticks": skipped,
-        }
-        if links is not None:
-            end["links"] = json.dumps(links)
-        try:
-            recorder.close(end)
-        except RecordingWriteError as exc:  # the vehicles and the summary first; said below
-            recording_error = exc
-        backend.close()
-        progress.done()
-    if recorder.dropped_event is not None:
-        events.append(recorder.dropped_event)
-        print(f"gcs: warning: the recording: {recorder.dropped_event.detail}", file=sys.stderr)
-    if recorder.footer_warning is not None:  # the file is whole; a viewer opens it more slowly
-        print(
-            f"gcs: warning: the recording has no footer ({recorder.footer_warning});"
-            f" `rerun rrd optimize {rrd} -o OUT.rrd` adds one",
-            file=sys.stderr,
-        )
-    summary = metrics.summary(
-        ids=ids,
-        mode=backend.mode,
-        controller=c.kind,
-        uavs=len(ids),
-        events=[e.as_dict() for e in events],
-        wall_time_s=wall,
-        rrd=str(rrd) if options.record else None,
-        interrupted=interrupted,
-        battery_base=battery_base(config),
-        late_ticks=late,
-        skipped_ticks=skipped,
-        fence=fence.describe() if fence is not None else None,
-    )
-    if links is not None:
-        summary["links"] = links
-    if not_ready is not None:
-        summary["error"] = not_ready
-    if options.summary is not None:
-        options.summary.parent.mkdir(parents=True, exist_ok=True)
-        options.summary.write_text(json.dumps(summary, indent=2) + "\n")
-    if not_ready is not None:
-        print(f"gcs: error: {not_ready}", file=sys.stderr)
-        return summary, 1
-    if recording_error is not None:  # the run itself went on; its record is not whole: status 1
-        print(f"gcs: error: {recording_error}", file=sys.stderr)
-        return summary, 1
-    return summary, (130 if interrupted else 0)
-
-
-def _span(counts: dict[str, Any]) -> str:
-    return "none (no tick)" if counts["min"] is None else f"{counts['min']}..{counts['max']}"
-
-
-def format_summary(summary: dict[str, Any]) -> str:
-    """The one-screen summary printed at the end of a run (and by ``gcs inspect``)."""
-    te = summary["tracking_error_m"]
-
-    def m(value: float | None, unit: str = " m") -> str:
-        return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.4f}{unit}"
-
-    air, cover, cost = summary["airborne"], summary["covering"], summary["coverage_cost"]
-    speedup = summary["sim_time_s"] / max(summary["wall_time_s"], 1e-9)
-    lines = [
-        f"gcs run: {summary['mode']}, controller {summary['controller']}, {summary['uavs']} UAVs"
-        + ("  [interrupted]" if summary.get("interrupted") else ""),
-        f"  simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s wall"
-        f" ({speedup:.0f}x real time), {summary['ticks']} ticks",
-        f"  tracking error  settled rms {m(te['settled_rms'])}   settled max {m(te['settled_max'])}"
-        f"   final max {m(te['final_max'])}"
-        + (f"   first arrival {te['first_arrival_s']:.1f} s" if te.get("first_arrival_s") is not None else ""),
-        f"  airborne        {_span(air)}   covering {_span(cover)}"
-        + (f" (mean {cover['mean']:.2f})" if cover["mean"] is not None else ""),
-        f"  coverage cost   mean {m(cost['mean'], '')}   final {m(cost['final'], ' m^2')}",
-        f"  min separation  {m(summary['min_separation_m'])}"
-        f"   max command {m(summary['max_command_speed_mps'], ' m/s')}"
-        f"   outside region {summary['time_outside_region_s']:.2f} s",
-    ]
-    battery = summary.get("battery") or {}
-    bound = battery.get("bound")
-    if bound and battery.get("policy") != "schedule" and cover["mean"] is not None:
-        low = battery.get("min_soc_airborne")
-        ratio = cover["mean"] / bound["covering"] if bound["covering"] else float("nan")
-        lines.append(
-            f"  battery         {battery['policy']}: covering mean {cover['mean']:.2f} of bound"
-            f" {bound['covering']:.2f} ({100 * ratio:.0f}%)"
-            f"   lowest in air {'n/a' if low is None else f'{100 * low:.0f}%'}   critical {battery['critical']}"
-        )
-    late, skipped = summary.get("late_ticks"), summary.get("skipped_ticks")
-    if late or skipped:  # the loop did not keep its period (only over MAVLink)
-        lines.append(
-            f"  pacing          late ticks {'n/a' if late is None else late} (over half a period)"
-            f"   skipped ticks {skipped or 0} (to end on time)"
-        )
-    kinds: dict[str, int] = {}
-    for event in summary["events"]:
-        kinds[event["kind"]] = kinds.get(event["kind"], 0) + 1
-    if kinds:
-        lines.append("  events          " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
-    lines.append(f"  recording       {summary['rrd']}")
-    return "\n".join(lines)
+        run.wind_down()
+    return run.conclude()

@@ -1,4 +1,4 @@
-"""Compile the numeric kernels before a real fleet depends on the loop's timing.
+"""The warm-up: compile the numeric kernels before a real fleet depends on the loop's timing.
 
 The hot path's compiled passes (numba, ``cache=True``) are compiled on their first call in a
 process, or loaded from numba's cache on disk once a run on this machine has compiled them. A
@@ -7,14 +7,12 @@ heartbeats not sent, and links timed out for vehicles that are there (seen as ``
 in a fresh checkout's first MAVLink run). So a MAVLink run first flies a fraction of a second of
 its own fleet file on the in-process mock (every UAV started near the boat, no recording, no
 output), which takes every kernel of its controller, coverage step, separation and fence through
-its first call before any vehicle is connected.
+its first call before any vehicle is connected (``gcs.run.runner.compile_kernels`` flies it).
 """
 
 from __future__ import annotations
 
-import io
 import math
-import time
 
 from gcs.config import FleetConfig
 
@@ -42,14 +40,3 @@ def mock_copy(config: FleetConfig, duration_s: float = WARM_UP_S) -> FleetConfig
     ]
     run = config.run.model_copy(update={"duration": duration_s})
     return config.model_copy(update={"uavs": uavs, "run": run})
-
-
-def compile_kernels(config: FleetConfig) -> tuple[float, bool]:
-    """Fly ``mock_copy(config)`` once, quietly, unrecorded: the seconds it took (most of them
-    compiling where numba's cache is empty; a fraction of a second where it is full), and whether
-    SIGINT or SIGTERM stopped it (the run it precedes must not start then)."""
-    from gcs.runner import RunOptions, run_fleet  # the runner calls this: imported when used
-
-    started = time.perf_counter()
-    _, status = run_fleet(mock_copy(config), RunOptions(mock=True, quiet=True, record=False), out=io.StringIO())
-    return time.perf_counter() - started, status == INTERRUPTED

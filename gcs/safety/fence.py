@@ -2,19 +2,19 @@
 
 The fence is the flood region grown by a margin (it moves with the flood) or a fixed polygon
 from GeoJSON. No setpoint leads outside: each controlled UAV's command is held so that its
-stopping point (where it ends if told to stop now: gcs.separation) stays inside. Every part of
+stopping point (where it ends if told to stop now: gcs.safety.separation) stays inside. Every part of
 the fence's boundary within a stop from full speed is a wall at its nearest point q to the
 stopping point s: the command's component towards q, n = (q - s) / |q - s|, is held to the
 braking speed over d = |q - s| (v dt + v^2 / 2a = d). A wall's nearest point is a vertex or a
 point of an edge, so a reflex corner of a non-convex fence holds only the direction towards the
 corner, never the half-planes of both its edges. A stopping point outside has one wall, its
 nearest point on the boundary, at d = -|q - s| < 0: the held command takes it back in (the
-shortfall made up over gcs.separation.PART_S), which is how a UAV outside is brought back.
+shortfall made up over gcs.safety.separation.PART_S), which is how a UAV outside is brought back.
 
 Pure functions over numpy arrays and shapely geometry (a fence of up to DENSE_SEGMENTS segments
 in one compiled pass, ``_dense_walls``; a larger one through a tree of its segments); the fleet
 manager applies the walls with the buffered cells' faces in one quadratic programme
-(gcs.separation).
+(gcs.safety.separation).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
-from gcs.coverage.voronoi import inside_rings, region_rings
+from gcs.coverage.voronoi import Region, as_geometry, inside_rings, region_rings
 
 ON_BOUNDARY_M = 1e-6  # a stopping point this close to an edge is on it
 DENSE_SEGMENTS = 2_000  # up to this many boundary segments every UAV looks at all; beyond, a tree
@@ -226,3 +226,37 @@ def _dense_outside(points, rows, a, b):
             nearest = min(nearest, math.hypot(gx, gy))
         out[i] = nearest
     return out
+
+
+FENCE_REFRESH_S = 0.5
+
+
+class Fence:
+    """The fence at any time: the flood region grown by the margin (it moves with the flood),
+    or a fixed polygon; and the altitude band (gcs.safety.fence)."""
+
+    def __init__(self, fixed: BaseGeometry | None, margin_m: float, low: float, high: float) -> None:
+        self.fixed = fixed
+        self.margin_m = margin_m
+        self.low, self.high = low, high
+        self._shape = FenceShape.of(fixed) if fixed is not None else None
+        self._around: Region | None = None  # the region the shape was grown from
+        self._built = -math.inf  # and when
+
+    def shape_at(self, region: Region, t: float) -> FenceShape:
+        """The fence around this tick's flood polygon: grown again when the flood has changed and
+        FENCE_REFRESH_S has passed (a flood's edge moves a metre or two in that time, a tenth of
+        the margin; growing it takes a tenth of a millisecond, every tick)."""
+        stale = region is not self._around and (t - self._built >= FENCE_REFRESH_S or t < self._built)
+        if self.fixed is None and (self._shape is None or stale):
+            self._shape = FenceShape.of(fence_polygon(as_geometry(region), self.margin_m))
+            self._around, self._built = region, t
+        assert self._shape is not None
+        return self._shape
+
+    def describe(self) -> dict[str, object]:
+        """What the summary and the recording say of it."""
+        return {
+            "polygon": "geojson" if self.fixed is not None else f"region + {self.margin_m:g} m",
+            "altitude_m": [self.low, None if math.isinf(self.high) else self.high],
+        }

@@ -198,7 +198,7 @@ def limit_to_buffered_cells(
     keep from each obstacle, m (how far from the point given it may be). ``drift`` (m, 2): what
     moves each UAV besides its setpoint (a wind its autopilot does not cancel: the velocity flown
     less the one asked for), which the held command makes up for. ``walls``: more faces to stop at, as
-    (rows, unit normals, distances) (the fence's: gcs.fence.fence_walls), in the same programme.
+    (rows, unit normals, distances) (the fence's: gcs.safety.fence.fence_walls), in the same programme.
     Returns a new array; rows whose faces are all beyond a stop from full speed are the command
     unchanged."""
     m = positions.shape[0]

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.summary import ALTITUDE_GAP_M
+from gcs.safety import ALTITUDE_GAP_M
 
 MOVE_OUT_SPEED = 2.0  # m/s: a vehicle sharing its spot and layer moves off it this fast
 MOVE_OUT_MARGIN_M = 1.0  # and this much further than the separation

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from gcs.config import ConfigError
-from gcs.sweep import AXES_METADATA, ERROR_COLUMN
+from gcs.study.sweep import AXES_METADATA, ERROR_COLUMN
 
 DEFAULT_FIGURES = (
     "tracking_error_m.settled_rms",

@@ -216,7 +216,7 @@ def run_point(
 ) -> dict[str, Any]:
     """Fly one run of a sweep on the in-process mock; its row (the values, the seed, its summary
     flattened, or its error). Never raises for the run's own failures: a sweep goes on."""
-    from gcs.runner import RunOptions, run_fleet
+    from gcs.run import RunOptions, run_fleet
 
     row: dict[str, Any] = {**values, "seed": seed, ERROR_COLUMN: None}
     started = time.perf_counter()

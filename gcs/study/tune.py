@@ -21,7 +21,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gcs.config import ConfigError, FleetConfig, load_fleet
-from gcs.sweep import ERROR_COLUMN, _check_versions, _connect, load_spec, run_point
+from gcs.study.sweep import ERROR_COLUMN, _check_versions, _connect, load_spec, run_point
 
 
 class Param(BaseModel):

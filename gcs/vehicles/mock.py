@@ -15,11 +15,11 @@ from numpy.typing import NDArray
 from gcs.battery.energy import PowerModel
 from gcs.battery.pads import ChargeModel
 from gcs.config import ConfigError, FleetConfig
-from gcs.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
+from gcs.safety.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, Flight, PreflightError, UavTelemetry, UsvTelemetry, Vehicle
+from gcs.vehicles.models import fleet_profiles
 from sim_backend.disturbance import FromMissionStart, RotatingWind
 from sim_backend.kinematic import FLYING, LANDED, LANDING, TAKING_OFF, KinematicFleet, KinematicUsv
-from sim_backend.profiles import fleet_profiles
 
 HANDOVER_ALT_M = 1.5  # as MavlinkTimings.final_descent_m
 
@@ -83,7 +83,7 @@ class MockBackend(Backend):
         position = np.array(starts, dtype=float)
         bound = np.array([config.uav_altitude(i) for i in range(len(config.uavs))])
         # UAVs that share their spot and their layer cannot start in the air there: they start on
-        # the ground (a home) and take off in turns before the mission (gcs.takeoff).
+        # the ground (a home) and take off in turns before the mission (gcs.safety.takeoff).
         separation = config.safety.min_separation_m
         seen = np.ones(len(starts), dtype=bool)
         self._groups = [spot_group(i, position, seen, bound, separation) for i in range(len(starts))]
@@ -146,7 +146,7 @@ class MockBackend(Backend):
         show: Callable[[dict[str, str]], None] | None = None,
     ) -> None:
         """UAVs that start on the ground (sharing a spot and a layer) take off in turns, each
-        moving off the spot once up (gcs.takeoff), in simulated time; the boat waits for the
+        moving off the spot once up (gcs.safety.takeoff), in simulated time; the boat waits for the
         mission to start."""
         f = self._fleet
         waiting = f.home.copy()

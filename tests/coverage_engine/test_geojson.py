@@ -10,9 +10,9 @@ import pytest
 import shapely
 
 from gcs.config import ConfigError, load_fleet
+from gcs.config.regions import build_region
 from gcs.coverage.geojson import FramedRegion, GeoJsonError, enu_to_geojson, geojson_to_enu, match_outlines
 from gcs.geodesy import LocalFrame
-from gcs.regions import build_region
 
 ROOT = Path(__file__).resolve().parents[2]
 FRAME = LocalFrame(-35.363261, 149.165230, 584.0)

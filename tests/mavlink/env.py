@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from gcs.config import FleetConfig, load_fleet
+from gcs.run.serve import sim_spec
 from sim_backend.faults import Faults
 from sim_backend.server import SimFleet
 
@@ -65,7 +66,7 @@ def fleet_file(tmp_path: Path, uavs: list[dict], **sections: dict) -> Path:
 @contextlib.contextmanager
 def mock_vehicles(path: Path, faults: Faults | None = None) -> Iterator[SimFleet]:
     """The MAVLink mock vehicles of a fleet file, served from a thread of this process."""
-    fleet = SimFleet(load_fleet(path), faults=faults)
+    fleet = SimFleet(sim_spec(load_fleet(path)), faults=faults)
     stop = threading.Event()
     thread = threading.Thread(target=fleet.run, args=(stop.is_set,), daemon=True)
     thread.start()

@@ -9,7 +9,7 @@ import signal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.inspection import inspect_recording
+from gcs.record.inspect import inspect_recording
 from gcs.vehicles.mavlink.vehicle import MavlinkVehicle, Stage
 from sim_backend.faults import FaultEvent, Faults
 

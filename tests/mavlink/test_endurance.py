@@ -12,7 +12,7 @@ import json
 
 import numpy as np
 
-from gcs.recording import read_run
+from gcs.record.reader import read_run
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
 

@@ -13,9 +13,10 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.config import ConfigError, dump_fleet, load_fleet, signing_key
-from gcs.recording import read_run
+from gcs.record.reader import read_run
 from gcs.vehicles.mavlink.link import Link, LinkHub, signing_timestamp
-from gcs.vehicles.mavlink.vehicle import STATUSTEXT_BURST, MavlinkVehicle
+from gcs.vehicles.mavlink.telemetry import STATUSTEXT_BURST
+from gcs.vehicles.mavlink.vehicle import MavlinkVehicle
 from sim_backend.faults import FaultEvent, Faults
 
 from .env import SendingLink, finish, fleet_file, free_port, gcs, mock_vehicles, wait_for, wait_for_line

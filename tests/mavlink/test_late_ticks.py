@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gcs.config import load_fleet
-from gcs.fleet import TickRecord
-from gcs.inspection import inspect_recording
-from gcs.runner import RunOptions, format_summary, run_fleet
-from gcs.summary import RunArrays, summarize
+from gcs.mission import TickRecord
+from gcs.record.inspect import inspect_recording
+from gcs.record.summary import RunArrays, format_summary, summarize
+from gcs.run import RunOptions, run_fleet
 from gcs.vehicles.mavlink.backend import MavlinkBackend
 
 from .env import ROOT, fleet_file, free_port, mock_vehicles

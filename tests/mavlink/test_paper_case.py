@@ -23,7 +23,7 @@ import signal
 import yaml
 
 from gcs.config import load_fleet
-from gcs.runner import RunOptions, run_fleet
+from gcs.run import RunOptions, run_fleet
 
 from .env import ROOT, finish, free_port, gcs
 

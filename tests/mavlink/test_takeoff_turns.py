@@ -80,7 +80,7 @@ def test_a_uav_leaving_one_layer_flies_home_a_layer_above_it(tmp_path):
     before it heads for the boat (gcs in its own process, the vehicles over UDP)."""
     import numpy as np
 
-    from gcs.recording import read_run
+    from gcs.record.reader import read_run
 
     port = free_port()
     starts = {"uav1": [40.0, 40.0], "uav2": [48.0, 40.0], "uav3": [100.0, 160.0]}

@@ -11,6 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.config import ConfigError, load_fleet
+from gcs.run.serve import sim_spec
 from gcs.vehicles.mavlink.backend import MavlinkBackend
 from gcs.vehicles.mavlink.link import Link, UdpTransport
 from sim_backend.server import SimFleet
@@ -163,13 +164,13 @@ def test_two_sims_cannot_serve_one_fleet_file(tmp_path):
     ]
     for only in (uavs[:1], uavs[1:]):
         config = load_fleet(fleet_file(tmp_path, only))
-        first = SimFleet(config)
+        first = SimFleet(sim_spec(config))
         try:
             with pytest.raises(OSError):
-                SimFleet(config)
+                SimFleet(sim_spec(config))
         finally:
             first.close()
-        SimFleet(config).close()
+        SimFleet(sim_spec(config)).close()
 
 
 def test_the_transport_is_bound_without_address_reuse():

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.bench_controller import STEP_FLEET, Case, fly
+from gcs.bench.controller import STEP_FLEET, Case, fly
 from gcs.config import load_fleet
-from gcs.runner import RunOptions, build_controller, run_fleet
+from gcs.run import RunOptions, run_fleet
+from gcs.run.build import build_controller
 from sim_backend.profiles import profile
 from sim_backend.response import model_error
 
@@ -98,7 +99,7 @@ def test_the_sitl_examples_fly_model_based_with_the_models_gains_and_settle(tmp_
 def test_the_recording_says_which_gains_the_models_chose(tmp_path):
     import json
 
-    from gcs.recording import read_run
+    from gcs.record.reader import read_run
 
     config = load_fleet(ROOT / "examples" / "fleet-ardupilot-sitl.yaml", ["run.duration=1"])
     rrd = tmp_path / "run.rrd"

@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from gcs.config import load_fleet
+from gcs.run.serve import sim_spec
 from sim_backend.faults import FaultEvent, Faults, load_faults
 from sim_backend.plant import Law
 from sim_backend.server import SimFleet
@@ -29,7 +30,7 @@ def fleet(tmp_path, faults: Faults) -> SimFleet:
     }
     path = tmp_path / "fleet.yaml"
     path.write_text(yaml.safe_dump(data))
-    return SimFleet(load_fleet(path), faults=faults, clock=lambda: 0.0)
+    return SimFleet(sim_spec(load_fleet(path)), faults=faults, clock=lambda: 0.0)
 
 
 def test_each_fault_comes_at_its_time(tmp_path):

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.bench_profile import below_from, error_minima, model_largest_error, sitl_largest_error
+from gcs.bench.profile import below_from, error_minima, model_largest_error, sitl_largest_error
 
 SITL_MINIMA_S = (5.0, 12.9, 19.8, 26.1, 31.9)  # the proportional law's largest error, on SITL
 SITL_BELOW_1M_FROM_S = 53.3

@@ -25,7 +25,7 @@ from gcs.config import ConfigError, FleetConfig, signing_key
 from gcs.control import PAPER_GAIN
 from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
-from gcs.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
+from gcs.safety.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
@@ -353,7 +353,7 @@ class MavlinkBackend(Backend):
         return self.telemetry().position, seen, bound
 
     def _way_out(self, uav: str, altitudes: dict[str, float]) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """Where a vehicle that shares its spot and layer with others goes once up (gcs.takeoff):
+        """Where a vehicle that shares its spot and layer with others goes once up (gcs.safety.takeoff):
         from its spot, a direction and how far; None if it need not move."""
         separation = self.config.safety.min_separation_m
         if separation <= 0.0 or not self.vehicles[uav].position_seen:
@@ -369,7 +369,7 @@ class MavlinkBackend(Backend):
         return None if way is None else (position[i].copy(), way[0], way[1])
 
     def _clear_to_climb(self, uav: str, told: set[str], altitudes: dict[str, float]) -> bool:
-        """Vehicles on one spot (SITL's copters share a home) take off in turns (gcs.takeoff)."""
+        """Vehicles on one spot (SITL's copters share a home) take off in turns (gcs.safety.takeoff)."""
         position, seen, bound = self._takeoff_state(altitudes)
         vehicles = list(self.vehicles.values())
         return clear_to_climb(

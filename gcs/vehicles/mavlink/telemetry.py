@@ -1,0 +1,257 @@
+"""What a MAVLink vehicle's messages say, believed or not: the telemetry side of ``MavlinkVehicle``.
+
+Messages arrive on the reader thread (``handle``) and are applied on the control loop's thread
+(``_apply``, from ``MavlinkVehicle.update``). A position no vehicle could have flown to is
+rejected until the vehicle has kept reporting it (an EKF that re-anchored); a boot time that
+goes back is a restart (its streams asked for again, the lifecycle started anew); STATUSTEXT is
+reported at a bounded rate per component; the position is carried along its velocity to a
+constant age (``position_lead``).
+
+A mixin of ``MavlinkVehicle``: it reads and writes the vehicle's telemetry attributes (set in
+``MavlinkVehicle.__init__``), and reads its timings, link and event sink.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.vehicles.mavlink.autopilots import autopilot_for
+from gcs.vehicles.mavlink.stages import Stage
+
+# Telemetry gcs asks every vehicle for (message id -> rate in Hz; None: the position rate).
+STREAMS: dict[int, float | None] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: None,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+}
+IMPLAUSIBLE_SPEEDS = 3.0  # a move faster than this many times the UAV's speed cap is a jump, not flight
+MIN_IMPLAUSIBLE_SPEED_MPS = 30.0  # ... and than this (a vehicle without a cap, gusts on top of it)
+JUMP_MIN_DT_S = 0.05  # ... measured over at least this long (the vehicle's boot time has ms steps)
+JUMP_ACCEPT_S = 1.0  # a jumped position reported this long is believed (the EKF re-anchored)
+METRES_PER_DEGREE = 111_320.0  # of latitude; enough for a plausibility bound
+LAG_SAMPLES = 255  # positions over which the typical latency is the median
+LAG_EVERY = 16  # ... recomputed every this many
+MAX_RATE_SAMPLES = 4096  # position arrivals kept to measure the stream's rate (over STREAMS_AGAIN_S)
+MAX_LEAD_S = 0.5  # a position is carried along its velocity at most this far (a burst of loss: no further)
+RESTART_BACKSTEP_MS = 2000  # boot time this far back is a restart; less is a late (reordered) message
+STREAMS_AGAIN_S = 3.0  # heard, but no position for this long: ask for the streams again
+# ... or positions at under this share of the rate asked for, over STREAMS_AGAIN_S: the request
+# (or its acknowledgement) was lost and the vehicle streams at its default rate (a few Hz), too
+# old for a loop planned at the rate asked; 20 % loss still delivers 0.8 of it.
+SLOW_STREAM_SHARE = 0.25
+MAX_SLOW_AGAIN_S = 60.0  # a stream that stays slow is asked for again at most this seldom
+# STATUSTEXT becomes an event at most this often per component (a burst of STATUSTEXT_BURST, then
+# one a second); the rest are counted: no sender floods the events, the record or the loop.
+STATUSTEXT_BURST = 10
+STATUSTEXT_PER_S = 1.0
+
+
+class TelemetryReceiver:
+    def handle(self, message: Any) -> None:
+        """Called on the reader thread: queue the message for the control thread."""
+        self.inbox.append((self.clock(), message))
+
+    def _apply(self, m: Any, now: float, arrived: float | None = None) -> None:
+        arrived = now if arrived is None else arrived
+        kind = m.get_type()
+        component = m.get_srcComponent()
+        if kind == "STATUSTEXT":
+            text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+            text = text.rstrip("\x00").strip()
+            if component == self.compid:  # a refusal's reason is the autopilot's own
+                self.statustext.append((now, m.severity, text))
+            if m.severity <= mavlink.MAV_SEVERITY_WARNING and self._statustext_allowed(component, now):
+                said = text if component == self.compid else f"[component {component}] {text}"
+                self._events(self.id, "statustext", said)
+            return
+        if component != self.compid:
+            return
+        self._stream_seen[m.get_msgId()] = now  # a stream asked for has come (believed or not)
+        if kind == "HEARTBEAT":
+            if m.type == mavlink.MAV_TYPE_GCS:
+                return
+            if self.autopilot is None:
+                try:
+                    self.autopilot = autopilot_for(m.autopilot, m.type)
+                except ValueError as exc:  # not a vehicle gcs can fly: not heard, and said once
+                    self._reject("heartbeat", str(exc))
+                    return
+            armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self.stage is Stage.FLYING and self.armed and not armed:
+                # Disarmed while gcs flew it: a restart, a crash or a pilot. Not flying, whatever
+                # its last position said.
+                self._restarted(now, "disarmed while flying")
+            self.armed = armed
+            self.mode = self.autopilot.mode_name(m)
+        elif kind == "GLOBAL_POSITION_INT":
+            if abs(m.lat) > 900_000_000 or abs(m.lon) > 1_800_000_000:
+                self._reject("position", f"latitude {m.lat * 1e-7:g}, longitude {m.lon * 1e-7:g} out of range")
+                return
+            self._position_times.append(now)  # the stream's rate: every one that came, in order or not
+            if m.time_boot_ms + RESTART_BACKSTEP_MS < self.time_boot_ms:
+                back = f"boot time back from {self.time_boot_ms / 1e3:.1f} s to {m.time_boot_ms / 1e3:.1f} s"
+                self._restarted(now, back)
+            elif m.time_boot_ms < self.time_boot_ms:
+                self.stale += 1  # overtaken by a newer one on the way: not the vehicle's state now
+                return
+            if (m.lat != 0 or m.lon != 0) and not self._plausible_move(m, now):
+                return
+            self.time_boot_ms = m.time_boot_ms
+            self._position_stream_at = now
+            if m.lat != 0 or m.lon != 0:
+                self.lat, self.lon = m.lat * 1e-7, m.lon * 1e-7
+                self.alt_amsl, self.rel_alt = m.alt * 1e-3, m.relative_alt * 1e-3
+                self.velocity_ned = np.array([m.vx, m.vy, m.vz], dtype=float) * 1e-2
+                self.position_seen = True
+                self.position_heard = now
+                self._position_boot_s = m.time_boot_ms * 1e-3
+                self._arrival_lag.append(arrived - self._position_boot_s)
+                if len(self._arrival_lag) % LAG_EVERY == 1 or len(self._arrival_lag) < LAG_EVERY:
+                    self._typical_lag = float(np.median(self._arrival_lag))
+        elif kind == "GPS_RAW_INT":
+            self.gps_fix = m.fix_type
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = m.landed_state
+        elif kind in ("BATTERY_STATUS", "SYS_STATUS"):
+            if m.battery_remaining > 100:  # -1 is "unknown"; above 100 % is no reading at all
+                self._reject("battery", f"{m.battery_remaining} % remaining")
+                return
+            if m.battery_remaining >= 0 and (kind == "BATTERY_STATUS" or math.isnan(self.battery)):
+                self.battery = m.battery_remaining / 100.0
+        elif kind == "COMMAND_ACK":
+            self._acks[m.command] = m.result
+            self._ack_arrived[m.command] = arrived
+        self.last_heard = now  # only what was accepted keeps the link alive
+
+    def _statustext_allowed(self, component: int, now: float) -> bool:
+        """A token bucket per component: STATUSTEXT_BURST at once, then STATUSTEXT_PER_S."""
+        tokens, at = self._statustext_tokens.get(component, (float(STATUSTEXT_BURST), now))
+        tokens = min(float(STATUSTEXT_BURST), tokens + (now - at) * STATUSTEXT_PER_S)
+        if tokens >= 1.0:
+            self._statustext_tokens[component] = (tokens - 1.0, now)
+            return True
+        self._statustext_tokens[component] = (tokens, now)
+        suppressed = self.statustext_suppressed.get(component, 0) + 1
+        self.statustext_suppressed[component] = suppressed
+        if suppressed == 1:
+            self._events(
+                self.id,
+                "statustext_flood",
+                f"component {component} sends more than {STATUSTEXT_PER_S:g} STATUSTEXT a second:"
+                " the rest are counted, not reported",
+            )
+        return False
+
+    def _plausible_move(self, m: Any, now: float) -> bool:
+        """A position no vehicle could have flown to since the last one (a GPS glitch, a bad
+        EKF reset) is rejected; if the vehicle keeps reporting the new place for JUMP_ACCEPT_S
+        it is believed (an EKF that re-anchored is the vehicle's own truth), and said."""
+        if not self.position_seen:
+            return True
+        lat, lon = m.lat * 1e-7, m.lon * 1e-7
+        north = (lat - self.lat) * METRES_PER_DEGREE
+        east = (lon - self.lon) * METRES_PER_DEGREE * math.cos(math.radians(lat))
+        up = m.relative_alt * 1e-3 - self.rel_alt
+        elapsed = max(JUMP_MIN_DT_S, (m.time_boot_ms - self.time_boot_ms) * 1e-3)  # the vehicle's own clock
+        jump = math.sqrt(north * north + east * east + up * up)
+        if jump <= self.plausible_speed * elapsed:
+            self._jump_since = None
+            return True
+        if self._jump_since is None:
+            self._jump_since = now
+        if now - self._jump_since < JUMP_ACCEPT_S:
+            self._reject("jump", f"{jump:.0f} m in {elapsed:.2f} s")
+            return False
+        self._jump_since = None
+        self._events(self.id, "position_jump", f"the position moved {jump:.0f} m and stayed there: believed")
+        return True
+
+    def _restarted(self, now: float, why: str) -> None:
+        """The autopilot restarted (or stopped flying under gcs): forget what it was, ask for its
+        streams again, and let the lifecycle find it anew (on the ground, or in the air)."""
+        self.restarts += 1
+        self._events(self.id, "restarted", why)
+        self.stage = Stage.CONNECTING
+        self._task = None
+        self._hold_stream = False
+        self._handed_over = False
+        self.doing = ""
+        self.armed = False
+        self.mode = ""
+        self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.position_seen = False
+        self._jump_since = None
+        self._arrival_lag.clear()
+        self.gps_fix = 0
+        self.time_boot_ms = 0
+        self._acks.clear()
+        self._streams_requested = False
+
+    def _reject(self, what: str, why: str) -> None:
+        """Telemetry that cannot be true: dropped, counted, and said once per kind."""
+        self.rejected[what] = self.rejected.get(what, 0) + 1
+        if self.rejected[what] == 1:
+            self._events(self.id, "telemetry_rejected", f"{what}: {why}")
+
+    def position_lead(self, now: float) -> float:
+        """How far ahead (s) to carry the position held, along its velocity, so that it is as
+        old as a position that came with the typical latency: a link's jitter (and gcs's own
+        tick) then ages every position alike, and the loop sees a constant delay, which a
+        model can plan with, instead of a random one, which it cannot. From the vehicle's own
+        time stamps (time_boot_ms): no clock needs to agree with gcs's.
+
+        Not further, to the present: along a velocity that is the last command (a vehicle with
+        no inertia) that amplifies the commands' noise into the positions; the typical delay
+        itself is the model's to plan with (``controller.latency_s``, model_based's Smith
+        prediction)."""
+        if not self._arrival_lag:
+            return 0.0
+        lead = now - self._typical_lag - self._position_boot_s
+        return min(MAX_LEAD_S, max(-MAX_LEAD_S, lead))
+
+    @property
+    def position_ok(self) -> bool:
+        """A real position solution: GLOBAL_POSITION_INT with a fix (3D GPS or better)."""
+        return self.position_seen and self.gps_fix >= 3
+
+    def heard(self, now: float) -> bool:
+        """Something accepted within the link timeout, on a link that is up."""
+        return self.link.up and now - self.last_heard <= self.timings.link_timeout_s
+
+    def link_ok(self, now: float) -> bool:
+        """Live: heard, and, once it has had a position, a position within the link timeout. A
+        vehicle that only sends HEARTBEATs (restarted, its streams forgotten) is not flown on a
+        position that is no longer true (a closed TCP link: at once)."""
+        if not self.heard(now):
+            return False
+        return self.stage is Stage.CONNECTING or now - self.position_heard <= self.timings.link_timeout_s
+
+    @property
+    def on_ground(self) -> bool:
+        if self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+            return True
+        if self.landed_state == mavlink.MAV_LANDED_STATE_UNDEFINED:
+            return not self.armed and self.rel_alt < 0.5
+        return False
+
+    def _missing_streams(self, now: float) -> list[int]:
+        """The streams asked for that have not come for three of their periods (and 3 s): their
+        request, and its answers, were lost (GPS_RAW_INT: no fix, so no take-off, ever)."""
+        missing = []
+        for message_id, rate in STREAMS.items():
+            hz = self.telemetry_hz if rate is None else rate
+            since = max(self._stream_seen.get(message_id, -math.inf), self._streams_asked_at)
+            if now - since > max(STREAMS_AGAIN_S, 3.0 / hz):
+                missing.append(message_id)
+        return missing
+
+    def position_rate(self, now: float, window_s: float) -> float:
+        """GLOBAL_POSITION_INT arrivals per second over the last ``window_s`` (Hz)."""
+        since = now - window_s
+        return sum(1 for t in self._position_times if t > since) / window_s

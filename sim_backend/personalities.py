@@ -1,0 +1,226 @@
+"""The personalities of the MAVLink mock vehicles: ArduCopter (GUIDED, BRAKE after its guided
+timeout), PX4 (OFFBOARD only once setpoints stream, Hold when they stop) and an ArduRover boat,
+each a ``SimAutopilot`` (sim_backend.autopilots) with its own modes, parameters and refusals."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim_backend.autopilots import ACCEPTED, DENIED, FAILED, UNSUPPORTED, SimAutopilot
+from sim_backend.plant import Law
+
+
+class ArduCopterSim(SimAutopilot):
+    """ArduCopter as SITL was seen to behave (MAVLINK.md): GUIDED, BRAKE after the guided timeout."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    # What it sends unasked. ArduCopter was seen to send only HEARTBEAT and EXTENDED_SYS_STATE on a
+    # link nobody had asked anything of (MAVLINK.md), and gcs asks for what it reads; SYS_STATUS
+    # and EKF_STATUS_REPORT come too, once a second, because standard clients judge readiness
+    # from them alone and do not ask for them (MAVSDK 4.1 asks only for AUTOPILOT_VERSION and
+    # HOME_POSITION), and MAVSDK was seen to find real SITL ready.
+    default_streams: ClassVar[dict[int, float]] = {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
+    }
+    sends_ekf_status = True
+    home_needs_position = True
+    prearm_present = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    armable = ("STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD")
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.modes = mavutil.mode_mapping_byname(self.mav_type)
+        self.names = {number: name for name, number in self.modes.items()}
+        super().__init__(*args, **kwargs)
+        self._braking_since: float | None = None
+
+    def initial_params(self) -> dict[str, float]:
+        return {
+            "MAV_SYSID": float(self.sysid),
+            "SYSID_THISMAV": float(self.sysid),
+            "GUID_TIMEOUT": self.guided_timeout_s,
+        }
+
+    def custom_mode(self) -> int:
+        return self.modes[self.mode]
+
+    def base_mode(self) -> int:
+        guided = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED if self.mode == "GUIDED" else 0
+        return super().base_mode() | guided
+
+    def mode_of(self, custom_mode: int) -> str:
+        return self.names.get(custom_mode, "")
+
+    def mode_from_params(self, params: list[float]) -> str:
+        return self.names.get(round(params[1]), "")
+
+    def takes_setpoints(self) -> bool:
+        return self.mode == "GUIDED" and self.airborne and self.plant.law[self.row] != Law.CLIMB
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in self.modes:
+            return UNSUPPORTED, ""
+        if mode in ("GUIDED", "LOITER", "BRAKE", "POSHOLD", "AUTO", "RTL") and not self.gps_ok(now):
+            return FAILED, f"Mode change to {mode} failed: requires position"
+        self.mode = mode
+        if not self.airborne:
+            return ACCEPTED, ""
+        if mode in ("BRAKE", "LOITER", "POSHOLD"):
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        elif mode == "LAND":
+            self.set_law(Law.DESCEND)
+        elif mode == "GUIDED" and self.plant.law[self.row] != Law.CLIMB:
+            self.set_law(Law.HOLD)  # until the first setpoint
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        return ACCEPTED, ""
+
+    def arming_refusal(self, now: float) -> str:
+        if self.mode not in self.armable:
+            return f"Arm: {self.mode} mode not armable"
+        return super().arming_refusal(now)
+
+    def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
+        if self.mode != "GUIDED" or not self.armed:
+            return FAILED, "" if self.armed else "Takeoff: not armed"
+        if self.airborne:
+            return FAILED, "Takeoff: already flying"
+        self.plant.target_altitude[self.row] = params[6]
+        self.set_law(Law.CLIMB)
+        self.last_setpoint = now
+        return ACCEPTED, ""
+
+    def tick(self, now: float) -> None:
+        p, row = self.plant, self.row
+        if p.law[row] == Law.CLIMB and p.position[row, 2] >= p.target_altitude[row] - 0.05:
+            self.set_law(Law.HOLD)
+            self.last_setpoint = now
+        # GUIDED: no setpoint for GUID_TIMEOUT, the last one is kept, then the copter brakes.
+        if self.mode == "GUIDED" and p.law[row] == Law.VELOCITY and now - self.last_setpoint > self.guided_timeout_s:
+            self.set_law(Law.HOLD)
+            p.target_altitude[row] = p.position[row, 2]
+
+
+class Px4Sim(SimAutopilot):
+    """PX4 multicopter: OFFBOARD once setpoints stream, Hold on their loss, take-off in AMSL."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    # PX4's GCS link streams by itself (MAVLINK.md: many messages at high rates); a lighter set.
+    default_streams: ClassVar[dict[int, float]] = {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+        mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.5,
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
+        mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+    }
+
+    def initial_mode(self) -> str:
+        return "LOITER"
+
+    def initial_params(self) -> dict[str, float]:
+        return {"MAV_SYS_ID": float(self.sysid), "MIS_TAKEOFF_ALT": 2.5, "COM_OF_LOSS_T": self.offboard_loss_s}
+
+    def custom_mode(self) -> int:
+        _, main, sub = mavutil.px4_map[self.mode]
+        return (main << 16) | (sub << 24)
+
+    def base_mode(self) -> int:
+        base = mavutil.px4_map[self.mode][0]
+        return base | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+
+    def mode_of(self, custom_mode: int) -> str:
+        return mavutil.interpret_px4_mode(0, custom_mode)
+
+    def mode_from_params(self, params: list[float]) -> str:
+        main, sub = round(params[1]), round(params[2])
+        for name, (_, m, s) in mavutil.px4_map.items():
+            if m == main and (s == sub or m != 4):
+                return name
+        return ""
+
+    def takes_setpoints(self) -> bool:
+        return self.mode == "OFFBOARD" and self.airborne
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in mavutil.px4_map:
+            return UNSUPPORTED, ""
+        if mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+            # No offboard signal (no setpoint within COM_OF_LOSS_T): PX4 refuses the switch.
+            return DENIED, "Switching to Offboard is currently not available"
+        if mode in ("LOITER", "OFFBOARD", "TAKEOFF", "MISSION") and not self.gps_ok(now):
+            return DENIED, f"Switching to {mode.title()} is currently not available"
+        self.mode = mode
+        if not self.airborne:
+            return ACCEPTED, ""
+        if mode == "LOITER":
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        elif mode == "LAND":
+            self.set_law(Law.DESCEND)
+        elif mode == "OFFBOARD":
+            self.set_law(Law.HOLD)
+            self.plant.target_altitude[self.row] = self.plant.position[self.row, 2]
+        return ACCEPTED, ""
+
+    def arming_refusal(self, now: float) -> str:
+        if not self.gps_ok(now):
+            return "Arming denied: no valid global position"
+        return super().arming_refusal(now)
+
+    def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
+        if not self.armed:
+            return DENIED, "Takeoff denied: disarmed"
+        altitude = params[6] - self.home_amsl if math.isfinite(params[6]) else self.params["MIS_TAKEOFF_ALT"]
+        self.plant.target_altitude[self.row] = max(altitude, 1.0)
+        self.mode = "TAKEOFF"
+        self.set_law(Law.CLIMB)
+        return ACCEPTED, ""
+
+    def tick(self, now: float) -> None:
+        p, row = self.plant, self.row
+        if p.law[row] == Law.CLIMB and p.position[row, 2] >= p.target_altitude[row] - 0.05:
+            self.mode = "LOITER"
+            self.set_law(Law.HOLD)
+        if self.mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+            self.mode = "LOITER"
+            self.set_law(Law.HOLD)
+            p.target_altitude[row] = p.position[row, 2]
+            self.statustext("Failsafe activated: offboard signal lost", mavlink.MAV_SEVERITY_CRITICAL)
+
+    def on_touchdown(self, now: float) -> None:
+        self.mode = "LOITER"  # PX4 lands, disarms and sits in Hold
+
+
+class ArduBoatSim(ArduCopterSim):
+    """ArduRover's motorboat as the USV: on its mission (AUTO) at a constant velocity."""
+
+    mav_type = mavlink.MAV_TYPE_SURFACE_BOAT
+    armable = ("MANUAL", "HOLD", "GUIDED", "AUTO", "LOITER", "STEERING", "ACRO")
+
+    def initial_mode(self) -> str:
+        return "AUTO"
+
+    def on_mode(self, mode: str, now: float) -> tuple[int, str]:
+        if mode not in self.modes:
+            return UNSUPPORTED, ""
+        self.mode = mode
+        self.set_law(Law.CRUISE if mode == "AUTO" else Law.GROUND)
+        return ACCEPTED, ""
+
+    def takes_setpoints(self) -> bool:
+        return False
+
+    def tick(self, now: float) -> None:
+        if self.mode == "AUTO" and self.gps_ok(now) and self.plant.law[self.row] != Law.CRUISE:
+            self.plant.set_law(self.row, Law.CRUISE)
