@@ -1,4 +1,6 @@
-"""Shared test setup: no rerun analytics, seeded hypothesis, and the repository's fleet file."""
+"""Shared test setup: no rerun analytics, seeded hypothesis, the repository's fleet file, and the
+tiers: every test not marked ``slow`` is marked ``fast`` (``pytest -m fast``), and the slow ones
+run first, the longest first, so that the workers finish together."""
 
 from __future__ import annotations
 
@@ -18,6 +20,28 @@ settings.register_profile("seeded", derandomize=True)
 settings.load_profile("seeded")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+SLOW_S = 5.0  # a slow test's expected seconds, where its marker gives none
+# Fixtures that fly whole runs once for many tests: the tests that use one go to one worker
+# (``--dist loadgroup``), which flies them once.
+SHARED_RUNS = ("paper_runs", "watches", "short_run", "report")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    fast = pytest.mark.fast
+    expected: dict[str, float] = {}
+    for item in items:
+        shared = [name for name in SHARED_RUNS if name in getattr(item, "fixturenames", ())]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(shared[0]))
+        marker = item.get_closest_marker("slow")
+        if marker is None:
+            item.add_marker(fast)
+            expected[item.nodeid] = 0.0
+        else:
+            expected[item.nodeid] = float(marker.kwargs.get("seconds", SLOW_S))
+    items.sort(key=lambda item: -expected[item.nodeid])  # stable: collection order among equals
 
 
 @pytest.fixture

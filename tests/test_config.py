@@ -122,6 +122,7 @@ def test_overrides_set_values_by_dotted_path(tmp_path):
         load_fleet(path, ["controller.k"])
 
 
+@pytest.mark.slow(seconds=2)
 def test_bad_input_has_no_traceback_from_the_installed_command(tmp_path):
     path = write(tmp_path, "region: [1, 2\n")
     proc = subprocess.run(

@@ -131,6 +131,7 @@ def test_a_closed_ring_and_a_repeated_vertex_are_still_polygons(tmp_path):
     load_fleet(path, ["region.polygon=[[0, 0], [0, 0], [100, 0], [100, 100], [0, 100]]"])
 
 
+@pytest.mark.slow(seconds=5)
 def test_a_polygon_of_too_many_vertices_is_refused(tmp_path):
     # Counted before any geometry, so one vertex repeated (by a YAML alias: PyYAML parses ~100 KB/s) will do.
     vertices = "[&v [0, 0], " + ", ".join(["*v"] * limits.MAX_REGION_VERTICES) + "]"
@@ -205,6 +206,7 @@ def test_redraws_of_the_flood_are_bounded_in_number_and_in_vertices(tmp_path):
     )
 
 
+@pytest.mark.slow(seconds=6)
 def test_too_many_uavs_schedule_events_or_frames(tmp_path):
     many = json.dumps([{"id": f"u{i}", "start": [1, 1]} for i in range(limits.MAX_UAVS + 1)])
     refused(write(tmp_path, MINIMAL), [f"uavs={many}"], "uavs", "at most 1024 items")
@@ -282,6 +284,7 @@ def test_a_yaml_bomb_is_refused_without_expanding_it(tmp_path):
     ],
     ids=["contains-itself", "deep-flow", "deep", "bad-date", "huge-integer"],
 )
+@pytest.mark.slow(seconds=2)
 def test_yaml_that_crashed_the_parser_or_pydantic_is_refused(tmp_path, text, words):
     refused(write(tmp_path, text), words=words)
 
@@ -399,6 +402,7 @@ def gcs_run(args: list[str]) -> subprocess.CompletedProcess[str]:
     ],
     ids=["duration", "--duration", "nan-gain", "nan-vertex", "basis-n", "dev-zero"],
 )
+@pytest.mark.slow(seconds=3)
 def test_the_cli_exits_2_quickly_without_a_traceback(tmp_path, args, words):
     started = time.perf_counter()
     proc = gcs_run(["--fleet", str(FLEET), "--rrd", str(tmp_path / "run.rrd"), *args])
@@ -409,6 +413,7 @@ def test_the_cli_exits_2_quickly_without_a_traceback(tmp_path, args, words):
     assert not (tmp_path / "run.rrd").exists()
 
 
+@pytest.mark.slow(seconds=5)
 def test_the_cli_refuses_a_yaml_bomb_quickly(tmp_path):
     levels = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     levels += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]

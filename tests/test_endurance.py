@@ -13,6 +13,8 @@ from gcs.record.reader import read_run
 from gcs.record.summary import format_summary
 from gcs.run import RunOptions, run_fleet
 
+pytestmark = pytest.mark.slow(seconds=40)
+
 ENDURANCE = Path(__file__).resolve().parents[1] / "examples" / "fleet-endurance.yaml"
 
 

@@ -43,6 +43,7 @@ def test_a_wall_is_the_nearest_point_of_the_boundary():
     assert fence_walls(np.array([[50.0, 50.0]]), SQUARE, reach=np.array([10.0]))[0].size == 0
 
 
+@pytest.mark.slow(seconds=3)
 def test_on_the_boundary_the_edge_says_which_way_is_out():
     # A point on an edge (the direction to its nearest point means nothing): the edge's outward
     # normal, for an exterior and for a hole's edge (out of the fence is into the hole).
@@ -252,6 +253,7 @@ def cut_fence(tmp_path_factory) -> Path:
     ],
     ids=["ideal", "arducopter"],
 )
+@pytest.mark.slow(seconds=5)
 def test_a_fence_that_cuts_the_flood_is_never_crossed(tmp_path, cut_fence, vehicle):
     """The CVT puts centroids beyond the fence; the fleet stays behind it (and without the fence
     it would have gone there)."""

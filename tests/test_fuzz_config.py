@@ -9,6 +9,7 @@ import tempfile
 import typing
 from pathlib import Path
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -68,6 +69,7 @@ def test_the_keys_cover_the_schema():
     )
 
 
+@pytest.mark.slow(seconds=3)
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.sampled_from(KEYS), VALUES), min_size=1, max_size=3))
 def test_any_override_loads_or_is_a_config_error(overrides):

@@ -59,6 +59,7 @@ def wait_for_line(proc: subprocess.Popen[str], needle: str) -> str:
             return line
 
 
+@pytest.mark.slow(seconds=5)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_writes_the_summary_and_the_recording_whole_and_exits_130(fleet_file, tmp_path, sig):
     proc, rrd, summary = start_long_run(fleet_file, tmp_path)
@@ -81,6 +82,7 @@ def test_a_signal_writes_the_summary_and_the_recording_whole_and_exits_130(fleet
     assert again["tracking_error_m"] == data["tracking_error_m"]
 
 
+@pytest.mark.slow(seconds=3)
 def test_after_kill_9_the_recording_is_readable_up_to_its_last_flush(fleet_file, tmp_path):
     proc, rrd, summary = start_long_run(fleet_file, tmp_path, "broken-killed.rrd")  # cut: left out of rrd verify
     wait_for_line(proc, "leave")

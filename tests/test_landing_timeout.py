@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 
+import pytest
+
 from gcs.config import load_fleet
 from gcs.run import RunOptions, run_fleet
 
@@ -31,6 +33,7 @@ def test_a_landing_not_done_in_time_makes_the_uav_unavailable(fleet_file, tmp_pa
         assert "unavailable" in timeout["detail"]
 
 
+@pytest.mark.slow(seconds=2)
 def test_a_uav_that_did_not_land_blocks_the_column_for_the_next(fleet_file, tmp_path):
     """With separation (the default) one lands at a time, the lowest first: it is counted out
     where it holds, over the boat, and the other keeps holding above it (docs/safety.md) rather

@@ -48,6 +48,7 @@ def test_the_live_view_says_what_each_vehicle_waits_for_before_the_mission():
     assert "uav1" in text and "a position fix" in text and "uav2" in text and "arming" in text
 
 
+@pytest.mark.slow(seconds=3)
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux")
 def test_the_table_is_there_in_a_real_terminal(tmp_path):
     session = f"gcs-test-{uuid.uuid4().hex[:8]}"

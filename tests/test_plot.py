@@ -13,6 +13,8 @@ from matplotlib.image import imread
 from gcs.record.plot import DPI, MAP_SIZE, key_moments, plot_errors, plot_map
 from gcs.record.reader import read_run
 
+pytestmark = pytest.mark.slow(seconds=12)
+
 
 def assert_not_blank(png) -> np.ndarray:
     image = imread(png)[..., :3]

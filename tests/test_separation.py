@@ -128,6 +128,7 @@ def test_close_pairs_are_the_airborne_pairs_within_the_separation_and_a_layer():
         np.testing.assert_array_equal(apart, d[want])
 
 
+@pytest.mark.slow(seconds=3)
 def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path):
     """Every UAV of the paper's case started on one spot, all bound to 20 m: on the mock they
     start on the ground there and take off in turns, each moving off the spot (gcs.safety.takeoff);
@@ -157,6 +158,7 @@ def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path
         ("arducopter", 25.0, 11.2),  # the convergence from the spot: FATII asks for 60 m/s
     ],
 )
+@pytest.mark.slow(seconds=4)
 def test_lagging_vehicles_from_one_point_in_one_layer_are_kept_apart(tmp_path, vehicle, duration, top_speed):
     """The same fleet on vehicles that cannot cancel the paper's disturbance (it needs 63 m/s^2):
     UAVs on their way home fly in transit layers of their own above the covering one, and

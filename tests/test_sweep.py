@@ -125,6 +125,7 @@ async def _die() -> None:
     os._exit(1)  # a worker process killed mid-run (its nanny starts another)
 
 
+@pytest.mark.slow(seconds=15)
 def test_a_sweep_on_two_workers_survives_losing_one_restarts_and_agrees_with_one_worker(tmp_path):
     from distributed import Client, LocalCluster
 

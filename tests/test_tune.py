@@ -66,6 +66,7 @@ def test_a_tuned_key_the_fleet_file_does_not_have_is_refused_before_anything_run
         run_tune(path, out=io.StringIO(), client=object())
 
 
+@pytest.mark.slow(seconds=9)
 def test_a_small_study_runs_on_dask_and_resumes_from_its_storage(tmp_path):
     from distributed import Client, LocalCluster
 

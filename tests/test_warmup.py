@@ -29,6 +29,7 @@ def test_a_mavlink_fleet_file_is_given_starts_apart_round_the_boat():
     assert config.run.duration != WARM_UP_S  # the fleet file itself is left as it was
 
 
+@pytest.mark.slow(seconds=3)
 def test_the_warm_up_takes_the_tick_s_kernels_through_their_first_call():
     """In a fresh process: before it, the kernels of the coverage step, the guard, the tick's
     phase moves and its outcome (the breaches among it) and FATII have no compiled version;

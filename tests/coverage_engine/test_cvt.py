@@ -86,6 +86,7 @@ def test_masses_sum_to_the_density_over_the_region(name):
     assert np.all(result.mass > 0)
 
 
+@pytest.mark.slow(seconds=3)
 def test_centroids_match_a_fine_grid_reference():
     region = FLOOD
     density = Gaussian((150, 200), (30, 30))

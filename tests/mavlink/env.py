@@ -39,7 +39,9 @@ SMALL = {
     "battery": {"schedule": []},
     "transit": {"speed": 10.0, "land_radius": 2.0},
     "run": {"duration": 12.0, "rate_hz": 50.0, "settle_s": 2.0},
-    "mavlink": {"telemetry_hz": 50.0, "link_timeout_s": 1.5, "ready_timeout_s": 40.0},
+    # PX4 asks for a setpoint stream before OFFBOARD; the mock only for a recent setpoint (a second
+    # by default: a second of each test's take-off).
+    "mavlink": {"telemetry_hz": 50.0, "link_timeout_s": 1.5, "ready_timeout_s": 40.0, "stream_before_offboard_s": 0.2},
     "sim": {
         "vehicle": "ideal",
         "fast": True,

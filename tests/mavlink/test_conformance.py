@@ -36,6 +36,7 @@ def ready(health) -> bool:
     return all(bool(getattr(health, name)) for name in READY)
 
 
+@pytest.mark.slow(seconds=8)
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_mavsdk_waits_for_health_arms_takes_off_flies_north_and_lands(tmp_path, autopilot):
     port = free_port()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import signal
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.record.inspect import inspect_recording
@@ -26,6 +27,7 @@ def two_uavs() -> list[dict]:
 SLOW_GPS = {"fast": False, "heartbeat_after_s": 0.2, "arming_after_s": 0.5, "gps_after_s": 60.0}
 
 
+@pytest.mark.slow(seconds=10)
 def test_interrupted_while_getting_ready(tmp_path):
     path = fleet_file(tmp_path, two_uavs())
     summary_path, rrd = tmp_path / "summary.json", tmp_path / "r.rrd"
@@ -48,6 +50,7 @@ def test_interrupted_while_getting_ready(tmp_path):
     assert again["ticks"] == 0 and {e["kind"] for e in again["events"]} == {e["kind"] for e in summary["events"]}
 
 
+@pytest.mark.slow(seconds=7)
 def test_a_fleet_that_never_gets_ready_writes_its_summary(tmp_path):
     path = fleet_file(tmp_path, two_uavs(), sim=SLOW_GPS, mavlink={"ready_timeout_s": 3.0})
     summary_path, rrd = tmp_path / "summary.json", tmp_path / "r.rrd"

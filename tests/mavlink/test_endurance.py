@@ -2,8 +2,9 @@
 drain and charge their own batteries and report them in BATTERY_STATUS and SYS_STATUS.
 
 Batteries of 90 s, charges of 45 s, two pads on a MAVLink boat, six UAVs of both dialects (two
-PX4 sharing an endpoint): in 150 s every UAV that leaves has to land on the moving boat, queue
-for a pad, charge, launch and rejoin, with gcs knowing its charge only from the telemetry.
+PX4 sharing an endpoint): in 95 s (about one battery) every UAV that leaves has to land on the
+moving boat, queue for a pad, charge, launch and rejoin, with gcs knowing its charge only from
+the telemetry; the fleet's spread charges have four leave by 55 s, and both pads full.
 """
 
 from __future__ import annotations
@@ -11,12 +12,15 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from gcs.record.reader import read_run
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
 
-WATCH_S = 150.0
+pytestmark = pytest.mark.slow(seconds=103)
+
+WATCH_S = 95.0
 
 
 def six_uavs() -> list[dict]:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import itertools
 import json
 
+import pytest
+
 from sim_backend.faults import FaultEvent, Faults, FaultyLink, LinkFaults
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
@@ -40,6 +42,7 @@ def three_uavs() -> list[dict]:
     ]
 
 
+@pytest.mark.slow(seconds=40)
 def test_a_vehicle_killed_and_restarted_is_lost_then_taken_off_again_and_rejoins(tmp_path):
     """Killed, its last position was believed for good (counted covering and airborne, "airborne
     8..8" with it on the ground) and it was never taken off again. And the schedule, told to
@@ -47,7 +50,7 @@ def test_a_vehicle_killed_and_restarted_is_lost_then_taken_off_again_and_rejoins
     path = fleet_file(
         tmp_path,
         three_uavs(),
-        run={"duration": 40.0, "settle_s": 2.0},
+        run={"duration": 32.0, "settle_s": 2.0},  # back in the tessellation about 22 s in
         battery={"schedule": [{"at": 15.0, "leave": ["ardu"]}]},  # mission time: while it is lost
     )
     summary_path = tmp_path / "summary.json"
@@ -76,6 +79,7 @@ def test_a_vehicle_killed_and_restarted_is_lost_then_taken_off_again_and_rejoins
     assert [k for k, _ in kinds if k == "grounded"] == ["grounded"]
 
 
+@pytest.mark.slow(seconds=25)
 def test_take_off_completes_with_a_lossy_link_from_the_start(tmp_path):
     """30 % loss: the resent NAV_TAKEOFF was refused ("already flying") and gcs retried it until
     the ready timeout, then exit 1 (every time)."""

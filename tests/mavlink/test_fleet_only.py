@@ -231,6 +231,7 @@ class Spoofer(threading.Thread):
         self.sock.close()
 
 
+@pytest.mark.slow(seconds=17)
 @pytest.mark.parametrize("signed", [False, True], ids=["another-address", "signed"])
 def test_a_spoofer_neither_moves_gcs_view_nor_hears_the_fleet(tmp_path, signed):
     """Measured before: a spoofer's sysid-5 positions 5 km away were believed (settled rms 386 m)
@@ -272,6 +273,7 @@ def test_a_spoofer_neither_moves_gcs_view_nor_hears_the_fleet(tmp_path, signed):
         assert kinds.count("foreign_source") == 1
 
 
+@pytest.mark.slow(seconds=23)
 def test_a_statustext_flood_leaves_the_loop_and_the_modes_alone(tmp_path):
     """Measured before: 9300 STATUSTEXT from a foreign component became 9304 events, a 1.17 MB
     summary and a stalled loop; every PX4 fell into its offboard-loss failsafe."""

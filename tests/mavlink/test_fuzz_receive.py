@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -99,6 +100,7 @@ def believable(v: MavlinkVehicle) -> None:
     assert math.isfinite(v.position_lead(100.0))
 
 
+@pytest.mark.slow(seconds=3)
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(messages(), st.floats(0.0, 0.2)), min_size=1, max_size=40))
 def test_any_message_sequence_is_applied_without_raising_and_leaves_a_believable_state(sequence):
@@ -119,6 +121,7 @@ def test_any_message_sequence_is_applied_without_raising_and_leaves_a_believable
     st.lists(st.one_of(messages().map(encode), st.binary(max_size=300)), min_size=1, max_size=20),
     st.data(),
 )
+@pytest.mark.slow(seconds=3)
 def test_random_truncated_and_corrupted_datagrams_never_raise(datagrams, data):
     """Each datagram, whole, cut short, or with bytes flipped, through the parser as the link
     parses a datagram; whatever parses is a message, never an exception."""
@@ -139,6 +142,7 @@ def test_random_truncated_and_corrupted_datagrams_never_raise(datagrams, data):
         link.close()
 
 
+@pytest.mark.slow(seconds=6)
 def test_a_flood_of_garbage_on_the_socket_is_read_without_raising():
     """50k datagrams of noise through the link's own read, as the reader thread reads."""
     import select

@@ -15,8 +15,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
+
+pytestmark = pytest.mark.slow(seconds=45)
 
 
 def test_a_landing_on_a_moving_deck_hands_over_slow_and_is_finished_by_gcs(tmp_path):
@@ -50,7 +53,7 @@ def test_a_landing_on_a_moving_deck_hands_over_slow_and_is_finished_by_gcs(tmp_p
         transit={"speed": 5.0, "land_radius": 2.0, "descent_rate": 1.5},
         battery={"schedule": [{"at": 1, "leave": ["home"]}, {"at": 30, "return": 1}]},
         controller={"kind": "proportional", "k": 0.8},
-        run={"duration": 45.0, "rate_hz": 20.0},
+        run={"duration": 38.0, "rate_hz": 20.0},
     )
     summary_path = tmp_path / "s.json"
     handovers: list[tuple[float, float]] = []  # (offset from the boat, speed relative to it) at LAND

@@ -92,6 +92,7 @@ def test_a_loop_slower_than_its_period_ends_on_time_and_says_the_rate_once(paced
     assert "run.rate_hz 50 cannot be kept" in said[0][2] and "about 20 Hz can be" in said[0][2]
 
 
+@pytest.mark.slow(seconds=8)
 def test_a_slow_run_over_mavlink_ends_on_time_and_reports_its_skipped_ticks(tmp_path, capsys):
     """A real run over UDP to the mock vehicles, whose every tick takes 1.6 periods."""
     duration = 3.0

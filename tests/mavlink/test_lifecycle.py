@@ -52,13 +52,16 @@ def events_of(summary: dict, uav: str) -> list[str]:
     ]
 
 
-@pytest.mark.parametrize("leaver", ["ardu", "px4a"], ids=["ardupilot", "px4"])
-def test_each_dialect_flies_the_whole_lifecycle(tmp_path, leaver):
+@pytest.mark.slow(seconds=37)
+def test_each_dialect_flies_the_whole_lifecycle(tmp_path):
+    """An ArduCopter and a PX4 (of two on a shared endpoint) each leave, land on the boat, charge,
+    are launched again and rejoin, in one mission: one at a time through the boat's column."""
+    leavers = ["ardu", "px4a"]
     path = fleet_file(
         tmp_path,
         three_uavs(),
-        battery={"schedule": [{"at": 2, "leave": [leaver]}, {"at": 8, "return": 1}]},
-        run={"duration": 20.0},
+        battery={"schedule": [{"at": 2, "leave": leavers}, {"at": 8, "return": 2}]},
+        run={"duration": 30.0},  # the second lands about 20 s in, and rejoins 3 s later
     )
     summary_path = tmp_path / "summary.json"
     with mock_vehicles(path) as sim:
@@ -69,13 +72,15 @@ def test_each_dialect_flies_the_whole_lifecycle(tmp_path, leaver):
     assert code == 0, err
     summary = json.loads(summary_path.read_text())
     assert summary["mode"] == "mavlink" and summary["uavs"] == 3
-    assert events_of(summary, leaver) == ["leave", "landed", "charged", "launch", "rejoin"]
+    for leaver in leavers:
+        assert events_of(summary, leaver) == ["leave", "landed", "charged", "launch", "rejoin"], summary["events"]
     assert not [e for e in summary["events"] if e["kind"] == "lost"]
-    assert summary["covering"]["max"] == 3 and summary["covering"]["min"] == 2
+    assert summary["covering"]["max"] == 3 and summary["covering"]["min"] == 1
     assert summary["tracking_error_m"]["settled_rms"] is not None
     assert all(flew.values())  # both PX4 on the shared endpoint were commanded, and the copter
 
 
+@pytest.mark.slow(seconds=20)
 def test_a_silent_vehicle_is_lost_then_recovered_and_rejoins(tmp_path):
     path = fleet_file(tmp_path, three_uavs(), run={"duration": 12.0}, mavlink={"link_timeout_s": 1.0})
     summary_path = tmp_path / "summary.json"
@@ -96,6 +101,7 @@ def test_a_silent_vehicle_is_lost_then_recovered_and_rejoins(tmp_path):
     assert not [k for u, k in kinds if u != "px4a" and k == "lost"]
 
 
+@pytest.mark.slow(seconds=12)
 def test_px4_refuses_offboard_without_setpoints_and_gcs_recovers(tmp_path):
     uavs = [
         {"id": "px", "start": [100, 100], "autopilot": "px4", "endpoint": f"udpin:127.0.0.1:{free_port()}", "sysid": 4}
@@ -139,6 +145,7 @@ def test_px4_mock_refuses_offboard_to_any_gcs_without_a_setpoint_stream(tmp_path
             conn.close()
 
 
+@pytest.mark.slow(seconds=8)
 def test_ctrl_c_leaves_every_vehicle_holding_and_nothing_streams_after(tmp_path):
     path = fleet_file(tmp_path, three_uavs(), run={"duration": 600.0})
     with mock_vehicles(path) as sim:
@@ -181,6 +188,7 @@ def test_pymavlink_reads_the_ardupilot_mock_modes(tmp_path):
             conn.close()
 
 
+@pytest.mark.slow(seconds=6)
 def test_a_fleet_that_never_becomes_ready_is_reported(tmp_path):
     # Nobody serves this endpoint: gcs waits (bounded) and names the silent vehicle.
     uavs = [{"id": "ghost", "start": [0, 0], "endpoint": f"udpin:127.0.0.1:{free_port()}", "sysid": 3}]
@@ -190,6 +198,7 @@ def test_a_fleet_that_never_becomes_ready_is_reported(tmp_path):
     assert "ghost: no heartbeat from sysid 3" in err and "Traceback" not in err
 
 
+@pytest.mark.slow(seconds=10)
 def test_a_run_reports_what_the_preflight_is_doing(tmp_path):
     path = fleet_file(tmp_path, three_uavs(), run={"duration": 2.0})
     with mock_vehicles(path):
@@ -199,6 +208,7 @@ def test_a_run_reports_what_the_preflight_is_doing(tmp_path):
     assert code == 0, err
 
 
+@pytest.mark.slow(seconds=4)
 def test_a_mavlink_boat_is_the_usv_and_a_tcp_endpoint_works(tmp_path):
     from gcs.config import load_fleet
     from gcs.vehicles.mavlink.backend import MavlinkBackend
@@ -236,6 +246,7 @@ def test_a_mavlink_boat_is_the_usv_and_a_tcp_endpoint_works(tmp_path):
             backend.close()
 
 
+@pytest.mark.slow(seconds=14)
 def test_the_preflight_says_each_refusal_once_with_its_count(tmp_path):
     """A fresh autopilot refuses to arm until it is ready, and says why each time it is asked:
     gcs reports each text once per vehicle, with how often it came, and what each waits for."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from gcs.config import load_fleet
 from gcs.vehicles.mavlink.backend import MavlinkBackend
 from gcs.vehicles.mavlink.vehicle import Stage
@@ -54,6 +56,7 @@ def test_with_no_separation_asked_all_climb_at_once(tmp_path):
         backend.close()
 
 
+@pytest.mark.slow(seconds=31)
 def test_vehicles_on_one_spot_bound_to_one_layer_make_room_for_each_other(tmp_path):
     """Four vehicles on one home, all bound to 4 m: each moves off the spot once up, along a
     direction of its own, before the next climbs into its layer; the mission starts with them
@@ -74,6 +77,7 @@ def test_vehicles_on_one_spot_bound_to_one_layer_make_room_for_each_other(tmp_pa
     assert separation["closest_m"] >= 5.0
 
 
+@pytest.mark.slow(seconds=18)
 def test_a_uav_leaving_one_layer_flies_home_a_layer_above_it(tmp_path):
     """Three vehicles bound to one altitude (4 m), one sent home at 1 s with another 8 m from it:
     over MAVLink it climbs to a transit layer of its own (4 m above the highest bound altitude)

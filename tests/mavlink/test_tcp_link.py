@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import socket
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles, wait_for, wait_for_line
@@ -39,6 +40,7 @@ def kinds(summary: dict, uav: str) -> list[str]:
     return [e["kind"] for e in summary["events"] if e["uav"] == uav]
 
 
+@pytest.mark.slow(seconds=12)
 def test_a_vehicle_not_listening_yet_is_waited_for(tmp_path):
     """gcs starts first; the vehicles' TCP ports open 3 s later: it connects and flies."""
     path = fleet_file(tmp_path, tcp_uavs(), run={"duration": 4.0})
@@ -53,9 +55,10 @@ def test_a_vehicle_not_listening_yet_is_waited_for(tmp_path):
     assert all(endpoint.connections == 1 for endpoint in sim.endpoints.values())
 
 
+@pytest.mark.slow(seconds=26)
 def test_a_link_that_closes_mid_run_is_lost_then_taken_back(tmp_path):
     """One vehicle's TCP port closes 3 s into the mission and opens again 10 s later."""
-    path = fleet_file(tmp_path, tcp_uavs(), run={"duration": 22.0}, mavlink={"link_timeout_s": 1.5})
+    path = fleet_file(tmp_path, tcp_uavs(), run={"duration": 18.0}, mavlink={"link_timeout_s": 1.5})
     summary_path = tmp_path / "s.json"
     with mock_vehicles(path) as sim:
         proc = gcs("run", "--fleet", str(path), "--summary", str(summary_path), "--rrd", str(tmp_path / "r.rrd"))
@@ -87,6 +90,7 @@ def test_a_link_that_closes_mid_run_is_lost_then_taken_back(tmp_path):
     assert 9.0 <= back - lost <= 14.0  # closed for 10 s, then a reconnection within the backoff
 
 
+@pytest.mark.slow(seconds=3)
 def test_a_malformed_tcp_endpoint_is_bad_input(tmp_path):
     path = fleet_file(tmp_path, [{"id": "a", "start": [0, 0], "endpoint": "tcp:127.0.0.1", "sysid": 1}])
     code, _, err = finish(gcs("run", "--fleet", str(path)))

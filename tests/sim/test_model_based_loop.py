@@ -56,6 +56,7 @@ def late_errors(path: Path, overrides: list[str], after_s: float) -> np.ndarray:
     return np.array(errors)
 
 
+@pytest.mark.slow(seconds=5)
 def test_it_cancels_a_disturbance_in_its_basis_down_to_the_models_error_over_k(tmp_path):
     """docs/sitl.md: once the estimate has converged, what is left of the gust is the vehicle's
     departure from its model while cancelling it, delta; the feedback, seeing p' = u through the
@@ -73,6 +74,7 @@ def test_it_cancels_a_disturbance_in_its_basis_down_to_the_models_error_over_k(t
     assert unaided.mean() > 0.5 * GUST / k > 20 * bound
 
 
+@pytest.mark.slow(seconds=5)
 def test_a_large_step_does_not_overshoot_an_acceleration_limited_vehicle():
     """coverage-loop.yaml from about 25 m, where on real SITL the proportional law overshot and
     swung for 55 s: within 1 m for good in 20 s, and never more than 20 % past the target."""
@@ -85,6 +87,7 @@ def test_a_large_step_does_not_overshoot_an_acceleration_limited_vehicle():
     assert max(baseline["overshoot"]) > 0.5  # the data's behaviour, which the profile reproduces
 
 
+@pytest.mark.slow(seconds=5)
 @pytest.mark.parametrize("example", ["fleet-ardupilot-sitl.yaml", "fleet-px4-sitl.yaml"])
 def test_the_sitl_examples_fly_model_based_with_the_models_gains_and_settle(tmp_path, example):
     config = load_fleet(ROOT / "examples" / example)

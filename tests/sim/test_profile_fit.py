@@ -35,6 +35,7 @@ def test_the_data_gives_the_figures_its_readme_states():
             assert sine.gain == pytest.approx(gain, abs=0.01) and sine.phase_deg == pytest.approx(phase, abs=1.0)
 
 
+@pytest.mark.slow(seconds=5)
 def test_every_step_reaches_10_63_and_90_percent_within_15_percent_of_sitl(report):
     assert len(report["steps"]) == 8  # 0 -> 5 -> 0 -> -5 -> 0 -> 10 -> 0 east, 0 -> 2 -> 0 north
     for row in report["steps"]:
