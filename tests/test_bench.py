@@ -19,3 +19,17 @@ def test_the_recording_cost_of_the_medians_of_the_best_runs_and_of_each_rounds_p
     assert out["best_recording_cost"] == pytest.approx(1.5 / 1.0 - 1.0)
     assert out["paired_recording_costs"] == pytest.approx([0.5, 0.1, 2.3 / 1.9 - 1.0])
     assert out["paired_recording_cost"] == pytest.approx(2.3 / 1.9 - 1.0)
+
+
+def test_the_benches_find_the_repositorys_fleet_files():
+    """Their default fleet files, named from where each bench module lives (moved once, from gcs/
+    to gcs/bench/, its paths pointed into the package)."""
+    import gcs.bench.controller
+    import gcs.bench.sweep
+
+    for path in (
+        gcs.bench.controller.GUST_FLEET,
+        gcs.bench.controller.PAPER_FLEET,
+        gcs.bench.sweep.ROOT / "fleet.yaml",
+    ):
+        assert path.is_file(), path

@@ -37,7 +37,7 @@ from gcs.bench.profile import below_from
 from gcs.config import load_fleet
 from sim_backend.fit import DATA
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the repository: gcs/bench/ is two below it
 STEP_FLEET = DATA / "coverage-loop.yaml"
 GUST_FLEET = ROOT / "examples" / "fleet-mavlink-realistic.yaml"
 PAPER_FLEET = ROOT / "fleet.yaml"

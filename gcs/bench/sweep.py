@@ -18,7 +18,7 @@ from typing import Any
 from gcs.config import load_fleet
 from gcs.study.sweep import ERROR_COLUMN, run_point
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the repository: gcs/bench/ is two below it
 
 
 def _configs(fleet: Path, runs: int, duration: float, overrides: list[str]) -> list[Any]:
