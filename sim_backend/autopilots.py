@@ -66,6 +66,8 @@ class SimAutopilot:
     sends_ekf_status = False  # EKF_STATUS_REPORT (ArduPilot's; MAVSDK then reads position health there)
     home_needs_position = False  # no HOME_POSITION before a position fix (ArduPilot)
     prearm_present = 0  # PREARM_CHECK in SYS_STATUS's present and enabled bits too (ArduPilot)
+    refusal_result = mavlink.MAV_RESULT_FAILED  # what a refused arming is acknowledged with
+    text_ids_always = False  # every STATUSTEXT has a chunk id, short ones too (PX4); else long ones only
 
     def __init__(
         self,
@@ -104,6 +106,7 @@ class SimAutopilot:
         self.killed = False  # its process stopped: nothing in, nothing out, until restarted
         self.refuse_modes_until = -math.inf  # a fault: every mode change refused until then
         self.gps_glitch = (-math.inf, 0.0, 0.0)  # a fault: (until, east m, north m) the position is off by
+        self._text_id = 0  # the last STATUSTEXT's chunk id
 
     # -- what subclasses say -----------------------------------------------------------------
 
@@ -194,7 +197,18 @@ class SimAutopilot:
         self.outbox.append(buf)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
-        self.send(self.mav.statustext_encode(severity, text[:50].encode()))
+        """A text, in MAVLink 2's chunks of 50 characters (one id, chunk_seq 0, 1, ...; the last
+        shorter, so that its NUL ends the text: an empty one after a multiple of 50)."""
+        raw = text.encode()
+        if len(raw) <= 50 and not self.text_ids_always:
+            self.send(self.mav.statustext_encode(severity, raw))
+            return
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+        if len(raw) % 50 == 0:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks):
+            self.send(self.mav.statustext_encode(severity, chunk, self._text_id, seq))
 
     def ack(self, command: int, result: int, to: tuple[int, int]) -> None:
         self.send(self.mav.command_ack_encode(command, result, 0, 0, to[0], to[1]))
@@ -490,7 +504,7 @@ class SimAutopilot:
             reason = self.arming_refusal(now)
             if reason:
                 self.statustext(reason)
-                return FAILED
+                return self.refusal_result
         self.armed = True
         return ACCEPTED
 

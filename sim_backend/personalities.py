@@ -10,8 +10,13 @@ from typing import Any, ClassVar
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_backend.autopilots import ACCEPTED, DENIED, FAILED, UNSUPPORTED, SimAutopilot
+from sim_backend.autopilots import ACCEPTED, DENIED, FAILED, TEMPORARILY_REJECTED, UNSUPPORTED, SimAutopilot
 from sim_backend.plant import Law
+from sim_backend.px4_events import check_report
+
+# PX4's flight-mode group bits (navigation_mode_group_t) its checks name.
+OFFBOARD_MODES = 1 << 14
+POSITION_MODES = (1 << 2) | (1 << 3) | (1 << 4) | (1 << 5) | (1 << 14) | (1 << 17) | (1 << 18)
 
 
 class ArduCopterSim(SimAutopilot):
@@ -109,10 +114,19 @@ class ArduCopterSim(SimAutopilot):
 
 
 class Px4Sim(SimAutopilot):
-    """PX4 multicopter: OFFBOARD once setpoints stream, Hold on their loss, take-off in AMSL."""
+    """PX4 multicopter: OFFBOARD once setpoints stream, Hold on their loss, take-off in AMSL.
+
+    As real PX4 SIH was seen to: it goes back to the mode its user last chose (not LAND, TAKEOFF
+    or RTL, which end) when it disarms after a landing, so that one landed from OFFBOARD sits in
+    OFFBOARD; it refuses to arm there without an offboard signal ("Arming denied: Resolve system
+    health failures first", temporarily rejected), and says which check fails only through its
+    events (sim_backend.px4_events), each time the checks' result changes.
+    """
 
     autopilot = mavlink.MAV_AUTOPILOT_PX4
     mav_type = mavlink.MAV_TYPE_QUADROTOR
+    refusal_result = TEMPORARILY_REJECTED
+    text_ids_always = True
     # PX4's GCS link streams by itself (MAVLINK.md: many messages at high rates); a lighter set.
     default_streams: ClassVar[dict[int, float]] = {
         mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -126,10 +140,34 @@ class Px4Sim(SimAutopilot):
     }
 
     def initial_mode(self) -> str:
+        """Hold, at boot (at a restart too: which also forgets its user's mode and the checks it
+        reported)."""
+        self.user_mode = "LOITER"  # the mode it returns to after a landing
+        self._checks_said: dict[str, int] | None = None  # the failing checks last reported
+        self._event_seq = 0
         return "LOITER"
 
     def initial_params(self) -> dict[str, float]:
         return {"MAV_SYS_ID": float(self.sysid), "MIS_TAKEOFF_ALT": 2.5, "COM_OF_LOSS_T": self.offboard_loss_s}
+
+    def _failing_checks(self, now: float) -> dict[str, int]:
+        """The arming checks that fail now, by event name, with the modes each blocks."""
+        failing = {}
+        if now - self.last_setpoint > self.offboard_loss_s:
+            failing["check_modes_offboard_signal"] = OFFBOARD_MODES
+        if not self.gps_ok(now):
+            failing["check_modes_global_pos"] = POSITION_MODES
+        return failing
+
+    def _report_checks(self, now: float) -> None:
+        """PX4's report of its checks, when their result has changed (and while nobody is armed)."""
+        failing = self._failing_checks(now)
+        if failing == self._checks_said or not self.alive(now):
+            return
+        self._checks_said = failing
+        for message in check_report(failing, self.time_boot_ms(now), self._event_seq):
+            self.send(message)
+            self._event_seq = (self._event_seq + 1) % 65536
 
     def custom_mode(self) -> int:
         _, main, sub = mavutil.px4_map[self.mode]
@@ -161,6 +199,8 @@ class Px4Sim(SimAutopilot):
         if mode in ("LOITER", "OFFBOARD", "TAKEOFF", "MISSION") and not self.gps_ok(now):
             return DENIED, f"Switching to {mode.title()} is currently not available"
         self.mode = mode
+        if mode not in ("LAND", "TAKEOFF", "RTL"):  # modes that end are nobody's intention
+            self.user_mode = mode
         if not self.airborne:
             return ACCEPTED, ""
         if mode == "LOITER":
@@ -176,6 +216,8 @@ class Px4Sim(SimAutopilot):
     def arming_refusal(self, now: float) -> str:
         if not self.gps_ok(now):
             return "Arming denied: no valid global position"
+        if self.mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+            return "Arming denied: Resolve system health failures first"
         return super().arming_refusal(now)
 
     def on_takeoff(self, params: list[float], now: float) -> tuple[int, str]:
@@ -189,17 +231,20 @@ class Px4Sim(SimAutopilot):
 
     def tick(self, now: float) -> None:
         p, row = self.plant, self.row
+        if not self.armed:
+            self._report_checks(now)
         if p.law[row] == Law.CLIMB and p.position[row, 2] >= p.target_altitude[row] - 0.05:
             self.mode = "LOITER"
             self.set_law(Law.HOLD)
-        if self.mode == "OFFBOARD" and now - self.last_setpoint > self.offboard_loss_s:
+        if self.mode == "OFFBOARD" and self.armed and now - self.last_setpoint > self.offboard_loss_s:
+            # (disarmed on the ground it just sits in OFFBOARD, refusing to arm there)
             self.mode = "LOITER"
             self.set_law(Law.HOLD)
             p.target_altitude[row] = p.position[row, 2]
             self.statustext("Failsafe activated: offboard signal lost", mavlink.MAV_SEVERITY_CRITICAL)
 
     def on_touchdown(self, now: float) -> None:
-        self.mode = "LOITER"  # PX4 lands, disarms and sits in Hold
+        self.mode = self.user_mode  # PX4 lands, disarms and goes back to its user's mode
 
 
 class ArduBoatSim(ArduCopterSim):

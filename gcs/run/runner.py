@@ -183,6 +183,7 @@ class _Run:
             out, self.ticks, self.duration, self.backend.mode, enabled=not options.quiet, live=options.live
         )
         self.started = time.perf_counter()
+        self.last_t = 0.0  # the last tick's mission time
         self.wall = 0.0
         self.late = 0
         self.links: dict[str, Any] | None = None
@@ -261,7 +262,7 @@ class _Run:
             # After skipped ticks, this one spans all the time since the last (waypoints,
             # c_dot and the controllers' integration are per second, not per tick).
             record = self.fleet.tick(t, dt if k == last + 1 else (k - last) * dt)
-            last = k
+            last, self.last_t = k, t
             self._take(record, k, on_tick)
             # A loop more than a period behind goes on with the next deadline ahead, so that
             # the mission ends on time (only a wall-clock backend ever skips).
@@ -305,6 +306,12 @@ class _Run:
         """Every vehicle told to hold, the recording written whole and closed, the backend closed."""
         self.fleet.hold_all()
         self.backend.hold_all_and_wait()
+        # What the vehicles still had to say (repeats counted, not yet said), at the last tick's time.
+        final = [Event(self.last_t, uav, kind, detail) for uav, kind, detail in self.backend.drain_final_events()]
+        self.events += final
+        self.recorder.add_events(final)
+        for event in final:
+            self.progress.event(event)
         self.recorder.drain()  # what is queued is written: the wall time includes the recording
         self.wall = time.perf_counter() - self.started
         self.late = int(self.backend.late_ticks)

@@ -149,6 +149,11 @@ class Backend(ABC):
         """What the vehicles said since the last call: (uav id, kind, detail); none by default."""
         return []
 
+    def drain_final_events(self) -> list[tuple[str, str, str]]:
+        """What is still to say when the mission ends (repeats counted and not yet said); none
+        by default."""
+        return []
+
     def drain_preflight_events(self) -> list[tuple[float, str, str, str]]:
         """What was said while getting ready: (t, uav id, kind, detail), t in seconds before the
         mission's start (negative); none by default."""

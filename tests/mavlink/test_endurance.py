@@ -2,9 +2,10 @@
 drain and charge their own batteries and report them in BATTERY_STATUS and SYS_STATUS.
 
 Batteries of 90 s, charges of 45 s, two pads on a MAVLink boat, six UAVs of both dialects (two
-PX4 sharing an endpoint): in 95 s (about one battery) every UAV that leaves has to land on the
-moving boat, queue for a pad, charge, launch and rejoin, with gcs knowing its charge only from
-the telemetry; the fleet's spread charges have four leave by 55 s, and both pads full.
+PX4 sharing an endpoint): in 65 s (two thirds of a battery) every UAV that leaves has to land on
+the moving boat, queue for a pad, charge, launch and rejoin, with gcs knowing its charge only
+from the telemetry; the fleet's spread charges have the first two leave at once (both pads full
+from 18 s), two more by 40 s, and two back in the tessellation by 47 s.
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ from gcs.record.reader import read_run
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
 
-pytestmark = pytest.mark.slow(seconds=103)
+pytestmark = pytest.mark.slow(seconds=75)
 
-WATCH_S = 95.0
+WATCH_S = 65.0
 
 
 def six_uavs() -> list[dict]:

@@ -19,7 +19,7 @@ import pytest
 
 from .env import finish, fleet_file, free_port, gcs, mock_vehicles
 
-pytestmark = pytest.mark.slow(seconds=45)
+pytestmark = pytest.mark.slow(seconds=42)
 
 
 def test_a_landing_on_a_moving_deck_hands_over_slow_and_is_finished_by_gcs(tmp_path):
@@ -51,9 +51,9 @@ def test_a_landing_on_a_moving_deck_hands_over_slow_and_is_finished_by_gcs(tmp_p
         },
         sim={"vehicle": "arducopter", "climb_rate": 4.0, "descent_rate": None},
         transit={"speed": 5.0, "land_radius": 2.0, "descent_rate": 1.5},
-        battery={"schedule": [{"at": 1, "leave": ["home"]}, {"at": 30, "return": 1}]},
+        battery={"schedule": [{"at": 1, "leave": ["home"]}, {"at": 27, "return": 1}]},  # landed by about 26 s
         controller={"kind": "proportional", "k": 0.8},
-        run={"duration": 38.0, "rate_hz": 20.0},
+        run={"duration": 35.0, "rate_hz": 20.0},
     )
     summary_path = tmp_path / "s.json"
     handovers: list[tuple[float, float]] = []  # (offset from the boat, speed relative to it) at LAND

@@ -246,12 +246,14 @@ def test_a_mavlink_boat_is_the_usv_and_a_tcp_endpoint_works(tmp_path):
             backend.close()
 
 
-@pytest.mark.slow(seconds=14)
+@pytest.mark.slow(seconds=19)
 def test_the_preflight_says_each_refusal_once_with_its_count(tmp_path):
     """A fresh autopilot refuses to arm until it is ready, and says why each time it is asked:
     gcs reports each text once per vehicle, with how often it came, and what each waits for."""
     uavs = three_uavs()[:2]
-    sim = {"fast": False, "heartbeat_after_s": 0.1, "gps_after_s": 0.5, "arming_after_s": 7.0}
+    # Arming refused for 12 s of the vehicles' clock, which starts before gcs's (its start-up, a few
+    # seconds on a loaded machine): enough for several refusals, whatever gcs's start took.
+    sim = {"fast": False, "heartbeat_after_s": 0.1, "gps_after_s": 0.5, "arming_after_s": 12.0}
     path = fleet_file(tmp_path, uavs, run={"duration": 2.0}, sim=sim)
     with mock_vehicles(path):
         proc = gcs("run", "--fleet", str(path), "--rrd", str(tmp_path / "r.rrd"), "--summary", str(tmp_path / "s.json"))

@@ -98,14 +98,18 @@ class Px4(Autopilot):
     """PX4: OFFBOARD for velocity control, entered only while setpoints are already streaming.
 
     custom_mode carries the main mode in bits 16-23 and the sub mode in bits 24-31 (OFFBOARD is
-    main mode 6; HOLD is AUTO, sub mode LOITER). Take-off: arm, then MAV_CMD_NAV_TAKEOFF with
-    param7 the altitude above mean sea level and lat/lon NaN (stay where you are).
+    main mode 6; HOLD is AUTO, sub mode LOITER). Take-off: Hold, arm, then MAV_CMD_NAV_TAKEOFF with
+    param7 the altitude above mean sea level and lat/lon NaN (stay where you are). Hold first:
+    a PX4 that landed in LAND from OFFBOARD goes back to OFFBOARD as it disarms (its user's
+    intended mode), and OFFBOARD cannot be armed in without an offboard signal (PX4 SIH: "Arming
+    denied: Resolve system health failures first", its check "No offboard signal").
     """
 
     name = "px4"
     velocity_mode = "OFFBOARD"
     hold_mode = "LOITER"  # pymavlink's name for AUTO.LOITER, PX4's "Hold"
     land_mode = "LAND"
+    takeoff_mode = "LOITER"
     setpoints_before_velocity_mode = True
 
     def set_mode(self, mode: str) -> ModeCommand:

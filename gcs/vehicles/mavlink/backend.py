@@ -28,6 +28,7 @@ from gcs.geodesy import LocalFrame
 from gcs.safety.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
+from gcs.vehicles.mavlink.repeats import Repeats
 from gcs.vehicles.mavlink.vehicle import MavlinkTimings, MavlinkVehicle, Stage
 
 
@@ -50,6 +51,7 @@ class MavlinkBackend(Backend):
             land_radius=config.transit.land_radius,
         )
         self._pending_events: list[tuple[str, str, str]] = []
+        self._repeats = Repeats()  # the mission's repeated events, counted
         self.links: dict[str, Link] = {}
         self._signing_key = signing_key(config, source)  # kept here only: never written anywhere
         self.vehicles: dict[str, MavlinkVehicle] = {}  # type: ignore[assignment]
@@ -137,9 +139,17 @@ class MavlinkBackend(Backend):
         events, self._preflight_events = self._preflight_events, []
         return events
 
-    def drain_events(self) -> list[tuple[str, str, str]]:
+    def _take_events(self) -> list[tuple[str, str, str]]:
         events, self._pending_events = self._pending_events, []
         return events
+
+    def drain_events(self) -> list[tuple[str, str, str]]:
+        """What the vehicles said since the last call; a repeat of what was just said is counted,
+        and said with its count once it has gone on for a while (gcs.vehicles.mavlink.repeats)."""
+        return self._repeats.filter(self._take_events(), self.clock())
+
+    def drain_final_events(self) -> list[tuple[str, str, str]]:
+        return self._repeats.filter(self._take_events(), self.clock()) + self._repeats.flush(self.clock())
 
     # -- telemetry ----------------------------------------------------------------------------
 
@@ -318,7 +328,7 @@ class MavlinkBackend(Backend):
                     if shown.get(uav) != line:
                         shown[uav] = line
                         report(f"{uav}: {line}" + (f" ({vehicle.mode})" if vehicle.mode else ""))
-                for uav, kind, detail in self.drain_events():
+                for uav, kind, detail in self._take_events():
                     key = (uav, kind, detail)
                     said[key] = said.get(key, 0) + 1
                     first_said.setdefault(key, now)
@@ -334,7 +344,7 @@ class MavlinkBackend(Backend):
         finally:
             # What was said while waiting, once each, with its count, for the run's events, at
             # when it was first said: seconds before the end of the preflight (the mission's start).
-            for uav, kind, detail in self.drain_events():  # what came after the last look
+            for uav, kind, detail in self._take_events():  # what came after the last look
                 key = (uav, kind, detail)
                 said[key] = said.get(key, 0) + 1
                 first_said.setdefault(key, self.clock())

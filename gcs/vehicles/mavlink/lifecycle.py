@@ -100,6 +100,9 @@ class Lifecycle:
                     return
                 reason = self._recent_statustext(sent)
                 detail = f"{name} {RESULT_NAMES.get(result, result)}" + (f": {reason}" if reason else "")
+                checks = self.px4_checks.blocking(self.mode) if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM else []
+                if checks:  # what PX4's events say blocks arming in this mode
+                    detail += f" (failing in {self.mode}: {'; '.join(checks)})"
                 self._events(self.id, "command_refused", detail)
                 raise CommandFailed(detail)
             timeout *= 2.0  # no answer: resend, waiting longer

@@ -397,7 +397,7 @@ class Link:
         signing = self._parser.signing
         bad_before = signing.badsig_count
         messages = self._parser.parse_buffer(data) or []
-        good = [m for m in messages if m.get_type() != "BAD_DATA"]
+        good = [_with_header(m) for m in messages if m.get_type() != "BAD_DATA"]
         refused = sum(1 for m in messages if m.get_type() == "BAD_DATA" and "signature" in str(m.reason).lower())
         bad_signatures = signing.badsig_count - bad_before
         self.bad_signatures += bad_signatures
@@ -477,6 +477,18 @@ class Link:
 
     def close(self) -> None:
         self.transport.close()
+
+
+def _with_header(message: Any) -> Any:
+    """A message pymavlink has no definition of (PX4's EVENT) comes without its header: who sent
+    it is read from its frame (MAVLink 2: system and component at bytes 5 and 6), so that it is
+    routed to its vehicle like any other."""
+    if message.get_type().startswith("UNKNOWN_"):
+        frame = message.get_msgbuf()
+        if len(frame) >= 10 and frame[0] == mavlink.PROTOCOL_MARKER_V2:
+            msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+            message._header = mavlink.MAVLink_header(msg_id, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6])
+    return message
 
 
 def _text(address: Address) -> str:

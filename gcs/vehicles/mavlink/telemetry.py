@@ -20,6 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.vehicles.mavlink.autopilots import autopilot_for
+from gcs.vehicles.mavlink.px4_events import EVENT_MSG_ID, Px4Checks, decode_event
 from gcs.vehicles.mavlink.stages import Stage
 
 # Telemetry gcs asks every vehicle for (message id -> rate in Hz; None: the position rate).
@@ -50,6 +51,11 @@ MAX_SLOW_AGAIN_S = 60.0  # a stream that stays slow is asked for again at most t
 # one a second); the rest are counted: no sender floods the events, the record or the loop.
 STATUSTEXT_BURST = 10
 STATUSTEXT_PER_S = 1.0
+# MAVLink 2 splits a STATUSTEXT of over 50 characters into chunks of one id (chunk_seq 0, 1, ...),
+# the last one shorter (PX4 sends every text so; ArduPilot its long ones). A text whose last chunk
+# has not come this long after its first is said as far as it came.
+CHUNK_WAIT_S = 1.0
+CHUNK_CHARS = 50
 
 
 class TelemetryReceiver:
@@ -63,14 +69,20 @@ class TelemetryReceiver:
         component = m.get_srcComponent()
         if kind == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
-            text = text.rstrip("\x00").strip()
-            if component == self.compid:  # a refusal's reason is the autopilot's own
-                self.statustext.append((now, m.severity, text))
-            if m.severity <= mavlink.MAV_SEVERITY_WARNING and self._statustext_allowed(component, now):
-                said = text if component == self.compid else f"[component {component}] {text}"
-                self._events(self.id, "statustext", said)
+            text = text.rstrip("\x00")
+            chunk_id = getattr(m, "id", 0)
+            if chunk_id:  # one chunk of a text: said once it is whole
+                whole = self._chunk(component, chunk_id, getattr(m, "chunk_seq", 0), m.severity, text, now)
+                if whole is not None:
+                    self._said(component, m.severity, whole, now)
+                return
+            self._said(component, m.severity, text.strip(), now)
             return
         if component != self.compid:
+            return
+        if kind == f"UNKNOWN_{EVENT_MSG_ID}":  # PX4's events (pymavlink has no EVENT): its checks
+            frame = bytes(m.get_msgbuf())
+            self.px4_checks.feed(decode_event(frame[10 : 10 + frame[1]]))
             return
         self._stream_seen[m.get_msgId()] = now  # a stream asked for has come (believed or not)
         if kind == "HEARTBEAT":
@@ -128,6 +140,31 @@ class TelemetryReceiver:
             self._acks[m.command] = m.result
             self._ack_arrived[m.command] = arrived
         self.last_heard = now  # only what was accepted keeps the link alive
+
+    def _said(self, component: int, severity: int, text: str, now: float) -> None:
+        """A whole STATUSTEXT: kept (the autopilot's own: a refusal's reason), and warnings and
+        worse are events, at a bounded rate per component."""
+        if component == self.compid:
+            self.statustext.append((now, severity, text))
+        if severity <= mavlink.MAV_SEVERITY_WARNING and self._statustext_allowed(component, now):
+            said = text if component == self.compid else f"[component {component}] {text}"
+            self._events(self.id, "statustext", said)
+
+    def _chunk(self, component: int, chunk_id: int, seq: int, severity: int, text: str, now: float) -> str | None:
+        """Keep a chunk of text ``chunk_id``; the whole text once its last chunk (one of under
+        CHUNK_CHARS characters) has come, else None."""
+        parts = self._chunks.setdefault((component, chunk_id), (now, severity, {}))[2]
+        parts[seq] = text
+        if len(text) >= CHUNK_CHARS:
+            return None
+        del self._chunks[(component, chunk_id)]
+        return "".join(parts[k] for k in sorted(parts)).strip()
+
+    def _overdue_chunks(self, now: float) -> None:
+        """Texts whose last chunk did not come (lost on the way): said as far as they came."""
+        for key in [k for k, (first, _, _) in self._chunks.items() if now - first > CHUNK_WAIT_S]:
+            _, severity, parts = self._chunks.pop(key)
+            self._said(key[0], severity, "".join(parts[k] for k in sorted(parts)).strip() + " ...", now)
 
     def _statustext_allowed(self, component: int, now: float) -> bool:
         """A token bucket per component: STATUSTEXT_BURST at once, then STATUSTEXT_PER_S."""
@@ -191,6 +228,8 @@ class TelemetryReceiver:
         self.gps_fix = 0
         self.time_boot_ms = 0
         self._acks.clear()
+        self._chunks.clear()
+        self.px4_checks = Px4Checks()
         self._streams_requested = False
 
     def _reject(self, what: str, why: str) -> None:

@@ -21,6 +21,7 @@ from gcs.vehicles.base import Flight, UavTelemetry, Vehicle
 from gcs.vehicles.mavlink.autopilots import Autopilot
 from gcs.vehicles.mavlink.lifecycle import Lifecycle
 from gcs.vehicles.mavlink.link import Link
+from gcs.vehicles.mavlink.px4_events import Px4Checks
 from gcs.vehicles.mavlink.stages import FLIGHT, EventSink, MavlinkTimings, Stage, Task, step
 from gcs.vehicles.mavlink.telemetry import (
     IMPLAUSIBLE_SPEEDS,
@@ -109,12 +110,16 @@ class MavlinkVehicle(TelemetryReceiver, Lifecycle, Vehicle):
         self._takeoff_pending: float | None = None  # asked to take off before it was found
         self._statustext_tokens: dict[int, tuple[float, float]] = {}  # component -> (tokens, when)
         self.statustext_suppressed: dict[int, int] = {}  # component -> STATUSTEXT not reported
+        self._chunks: dict[tuple[int, int], tuple[float, int, dict[int, str]]] = {}  # STATUSTEXT in pieces
+        self.px4_checks = Px4Checks()  # what PX4's events last said fails, and for which modes
 
     def update(self, now: float) -> None:
         """Apply what arrived, then move the current task on (control thread)."""
         while self.inbox:
             arrived, message = self.inbox.popleft()
             self._apply(message, now, arrived)
+        if self._chunks:
+            self._overdue_chunks(now)
         if self.autopilot is None:
             return
         ok = self.heard(now)
