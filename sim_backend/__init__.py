@@ -6,8 +6,9 @@ vehicles of ``gcs sim``.
 - ``disturbance``: the wind xi of eq. (16); ``battery``, ``boat``: drain, charge, the pads.
 - ``kinematic``: the in-process mock's fleet and USV (gcs.vehicles.mock drives it).
 - ``autopilots`` and ``personalities``: what ArduCopter, PX4 and an ArduRover boat say and
-  accept over MAVLink; ``server``: ``gcs sim``, serving them on sockets; ``faults``: what it
-  injects; ``spec``: the fleet it serves, as plain values.
+  accept over MAVLink (``px4_events``: PX4's events, as it sends them); ``server``: ``gcs sim``,
+  serving them on sockets; ``faults``: what it injects; ``spec``: the fleet it serves, as plain
+  values.
 - ``response``, ``fit``: a profile's linear response (model_based's model) and its fit to the
   measured SITL data (``data/``).
 
