@@ -3,7 +3,7 @@
 #   gcs run --fleet examples/fleet-mavlink-realistic.yaml          # the fleet
 #
 # The ArduCopters answer a velocity setpoint with the response fitted to real ArduCopter SITL
-# (sim.vehicle: arducopter), the PX4s with PX4's documented defaults (vehicle: px4); a 40 s wait
+# (sim.vehicle: arducopter), the PX4s with the profile fitted to PX4 SIH (vehicle: px4); a 40 s wait
 # for the EKF, 10 m climbed in about 9 s. The region, density, USV and schedule are fleet.yaml's;
 # the UAVs start where a boat-launched fleet does, at their homes 5 m apart at the USV's start
 # (as the SITL examples' homes). The disturbance is what a real velocity loop leaves of wind (it

@@ -1,13 +1,14 @@
-# Four PX4 SITL instances (Gazebo), flown by gcs (docs/sitl.md), spawned inside the flood:
-#   for i in 0 1 2 3; do PX4_SYS_AUTOSTART=4001 PX4_SIM_MODEL=gz_x500 \
-#       PX4_GZ_MODEL_POSE="$((100 + 5 * i)),150" ./build/px4_sitl_default/bin/px4 -i $i & done
+# Four PX4 SITL quads (SIH, PX4's built-in simulator: no Gazebo), flown by gcs (docs/sitl.md),
+# each started with its home at its `start` in the flood:
+#   gcs bench sitl --flight "px4 x4"      # starts them itself, flies, and compares with --mock
+# or by hand, instance i in its own folder (east/north -> lat/lon around `origin`, docs/sitl.md):
+#   PX4_GCS_PORT=14550 PX4_SYS_AUTOSTART=10040 PX4_SIM_MODEL=sihsim_quadx \
+#   PX4_PARAM_SIH_LOC_LAT0=<lat> PX4_PARAM_SIH_LOC_LON0=<lon> px4 -i $i -d <px4>/etc < /dev/null
 #   gcs run --fleet examples/fleet-px4-sitl.yaml
-# (x east, y north in metres from the world's origin, PX4's default home below: 5 m apart at the
-# USV's start.)
 #
 # Every instance sends its GCS link to UDP 14550 (one port for all: gcs tells them apart by
 # system id, instance i being i + 1); the API link of instance i goes to 14540 + i (MAVSDK's).
-# The origin is PX4's default home (Zurich). The `start` keys (the same spawn points) are for --mock.
+# The origin is SIH's default home (Zurich). The `start` keys are where --mock puts them.
 
 region:
   polygon: [[0, 60], [150, 20], [300, 70], [430, 140], [470, 300], [440, 450], [330, 520],
@@ -61,7 +62,7 @@ mavlink:
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}   # PX4 SITL's default home
 
 sim:
-  vehicle: px4             # --mock: PX4's documented defaults (not measured; docs/sitl.md)
+  vehicle: px4             # --mock: the response fitted to PX4 SIH SITL (docs/sitl.md)
 
 uavs:
   - {id: uav1, start: [100, 150], autopilot: px4, endpoint: "udpin:0.0.0.0:14550", sysid: 1}

@@ -68,6 +68,7 @@ class SimAutopilot:
     prearm_present = 0  # PREARM_CHECK in SYS_STATUS's present and enabled bits too (ArduPilot)
     refusal_result = mavlink.MAV_RESULT_FAILED  # what a refused arming is acknowledged with
     text_ids_always = False  # every STATUSTEXT has a chunk id, short ones too (PX4); else long ones only
+    disarm_after_landing_s = 0.0  # armed on the ground this long after its land detector fired
 
     def __init__(
         self,
@@ -83,6 +84,7 @@ class SimAutopilot:
     ) -> None:
         self.sysid = sysid
         self.row = row
+        self._disarm_due: float | None = None  # when it disarms after a landing
         self.plant = plant
         self.frame = frame
         self.battery = battery
@@ -246,12 +248,16 @@ class SimAutopilot:
             round(float(lat) * 1e7),
             round(float(lon) * 1e7),
             round(float(alt) * 1e3),
-            round(z * 1e3),
+            round((z + self.relative_alt_error(now)) * 1e3),
             round(vn * 100),
             round(ve * 100),
             round(-vu * 100),
             heading,
         )
+
+    def relative_alt_error(self, now: float) -> float:
+        """What its relative_alt is off by (PX4's jumps about; ArduPilot's is its height)."""
+        return 0.0
 
     def _gps_raw_int(self, now: float) -> Any:
         x, y, z, ve, vn, _, ok = self._fix(now)
@@ -516,9 +522,13 @@ class SimAutopilot:
     def step(self, now: float, dt: float) -> None:
         """After the plant moved: touch-downs disarm; the battery drains or charges."""
         row = self.row
-        if self.plant.landed[row]:  # the land detector has declared the landing: disarm
-            self.armed = False
-            self.on_touchdown(now)
+        if self.plant.landed[row]:  # the land detector has declared the landing: disarm (soon)
+            self._disarm_due = now + self.disarm_after_landing_s
+        if self._disarm_due is not None and now >= self._disarm_due:
+            self._disarm_due = None
+            if not self.airborne:  # (taken off again meanwhile: flying, not disarmed)
+                self.armed = False
+                self.on_touchdown(now)
         speed = float(np.hypot(*self.plant.velocity[row, :2]))
         self.battery.step(dt, self.airborne, speed, charging=self.on_pad)
         self.tick(now)

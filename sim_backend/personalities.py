@@ -127,6 +127,7 @@ class Px4Sim(SimAutopilot):
     mav_type = mavlink.MAV_TYPE_QUADROTOR
     refusal_result = TEMPORARILY_REJECTED
     text_ids_always = True
+    disarm_after_landing_s = 2.0  # COM_DISARM_LAND: SIH said "Disarmed by landing" 2 s after "Landing detected"
     # PX4's GCS link streams by itself (MAVLINK.md: many messages at high rates); a lighter set.
     default_streams: ClassVar[dict[int, float]] = {
         mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -146,6 +147,15 @@ class Px4Sim(SimAutopilot):
         self._checks_said: dict[str, int] | None = None  # the failing checks last reported
         self._event_seq = 0
         return "LOITER"
+
+    def relative_alt_error(self, now: float) -> float:
+        """PX4 SIH's relative_alt, from its take-off on, jumped 1-2 m back and forth several times
+        a second (its home altitude re-estimated), its AMSL altitude smooth: a square wave of
+        1.5 m, its half-period 0.15-0.5 s, fixed by the system id."""
+        if not self.armed:
+            return 0.0
+        period = 0.3 + 0.07 * (self.sysid % 10)
+        return 1.5 if int(now / period) % 2 else 0.0
 
     def initial_params(self) -> dict[str, float]:
         return {"MAV_SYS_ID": float(self.sysid), "MIS_TAKEOFF_ALT": 2.5, "COM_OF_LOSS_T": self.offboard_loss_s}
@@ -224,8 +234,12 @@ class Px4Sim(SimAutopilot):
         if not self.armed:
             return DENIED, "Takeoff denied: disarmed"
         altitude = params[6] - self.home_amsl if math.isfinite(params[6]) else self.params["MIS_TAKEOFF_ALT"]
-        self.plant.target_altitude[self.row] = max(altitude, 1.0)
         self.mode = "TAKEOFF"
+        if self._disarm_due is not None:
+            # Just landed, still armed: accepted, but its take-off ramp (MPC_TKO_RAMP_T 3 s)
+            # keeps it "landed" until COM_DISARM_LAND disarms it, on the ground (real SITL).
+            return ACCEPTED, ""
+        self.plant.target_altitude[self.row] = max(altitude, 1.0)
         self.set_law(Law.CLIMB)
         return ACCEPTED, ""
 

@@ -7,14 +7,13 @@ autopilot (``Law``), the velocity setpoint in effect, and the configured disturb
 
 Positions are in the shared ENU frame (x east, y north, z up, metres). Rows with the ``ideal``
 profile move exactly as eq. (1) says, p' = u + xi, all at once with numpy. The others go
-through their profile's velocity loop (shaper, position reference, PI, tilt limit, tilt lag,
-drag; see ``sim_backend.profiles``), integrated at ``physics_hz``, one row after the other in
-complex arithmetic (x + iy), compiled with numba (``_profile_steps``, sim_backend.plant_kernels):
-for the few to few hundred vehicles a mock hosts that is many times faster than numpy, whose
-per-call cost dominates arrays of eight, and than the same loop in Python (measured:
-docs/performance.md). The wind xi is
-added to the ground velocity on top of the vehicle's own: it is what the autopilot's loops do
-not see and so do not reject.
+through their profile's velocity loop (shaper, position reference, PI or PID, tilt limit, tilt
+lag, quadratic or linear drag; see ``sim_backend.profiles``), integrated at ``physics_hz``, one
+row after the other in complex arithmetic (x + iy), compiled with numba (``_profile_steps``,
+sim_backend.plant_kernels): for the few to few hundred vehicles a mock hosts that is many times
+faster than numpy, whose per-call cost dominates arrays of eight, and than the same loop in
+Python (measured: docs/performance.md). The wind xi is added to the ground velocity on top of
+the vehicle's own: it is what the autopilot's loops do not see and so do not reject.
 """
 
 from __future__ import annotations
@@ -38,7 +37,15 @@ from sim_backend.laws import (
     _V,
     Law,
 )
-from sim_backend.plant_kernels import _fall_due, _ideal_rows, _onto_deck, _profile_steps, _push_setpoints, _ride_deck
+from sim_backend.plant_kernels import (
+    STATE_COLUMNS,
+    _fall_due,
+    _ideal_rows,
+    _onto_deck,
+    _profile_steps,
+    _push_setpoints,
+    _ride_deck,
+)
 from sim_backend.profiles import IDEAL, VehicleProfile
 
 
@@ -49,9 +56,11 @@ class _Loop:
         "accel",
         "accel_z",
         "climb",
+        "d_tau",
         "delay",
         "descent",
         "drag",
+        "drag_linear",
         "gain",
         "jerk",
         "land_alt",
@@ -65,6 +74,7 @@ class _Loop:
         "pos_p",
         "shaped",
         "tau",
+        "vel_d",
         "vel_i",
         "vel_p",
     )
@@ -73,8 +83,10 @@ class _Loop:
         self.delay, self.shaped = p.delay_s, p.shaped
         self.accel, self.jerk = p.accel_max, p.jerk_max
         self.gain = p.jerk_max / p.accel_max if p.shaped else 0.0
-        self.pos_p, self.vel_p, self.vel_i = p.pos_p, p.vel_p, p.vel_i
+        self.pos_p, self.vel_p, self.vel_i, self.vel_d = p.pos_p, p.vel_p, p.vel_i, p.vel_d
         self.lean, self.tau, self.drag, self.max_speed = p.lean_accel_max, p.attitude_tau_s, p.drag, p.max_speed
+        self.drag_linear = p.drag_linear
+        self.d_tau = 1.0 / (2.0 * math.pi * p.vel_d_lp_hz)  # 0 for inf: unfiltered
         self.climb, self.descent, self.accel_z = p.climb_rate, p.descent_rate, p.accel_z
         self.land_speed, self.land_alt = p.land_speed, p.land_alt_low
         self.land_lean, self.land_trigger = p.land_lean_accel, p.land_trigger_s
@@ -88,10 +100,12 @@ class _Loop:
             self.shaped, self.accel, self.jerk, self.gain, self.max_speed, linear, self.pos_p, pos_linear,
             self.vel_p, self.vel_i, self.lean, self.drag, self.tau, self.max_speed < math.inf,
             self.climb, self.descent, self.land_speed, self.land_alt, self.land_lean, self.land_trigger - 1e-9,
-            self.land_spool, self.accel_z, self.land_brake_delay,
+            self.land_spool, self.accel_z, self.land_brake_delay, self.drag_linear, self.vel_d,
+            self.d_tau,
         )  # fmt: skip
 
 
+NUMBERS = 26  # the length of _Loop.numbers(), a row of the compiled loop's table
 QUEUE_START = 8  # delayed setpoints a row's ring holds at first (doubled when full)
 
 
@@ -127,10 +141,10 @@ class VehiclePlant:
         self.landed = np.zeros(n, dtype=bool)  # the land detector fired during the last advance
         self.lean_request = np.zeros(n)  # |acceleration| the position controller asks for, m/s^2
         self._loops = [_Loop(p) for p in self.profiles]
-        self._state = np.zeros((n, 11), dtype=np.complex128)
+        self._state = np.zeros((n, STATE_COLUMNS), dtype=np.complex128)
         self._clock = np.zeros((n, 3))
         self._state[:, _P_REF] = self._state[:, _P_OWN] = self.position[:, 0] + 1j * self.position[:, 1]
-        self._numbers = np.array([loop.numbers() for loop in self._loops], dtype=np.float64).reshape(n, 23)
+        self._numbers = np.array([loop.numbers() for loop in self._loops], dtype=np.float64).reshape(n, NUMBERS)
         self._uncapped = bool(np.isinf(self._max_speed).all())
         self._all_ideal = bool(self.ideal.all())
         self._none, self._every = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)

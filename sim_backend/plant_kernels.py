@@ -2,7 +2,7 @@
 rings, the boat's deck, and each profile row's velocity loop (``_profile_steps``).
 
 ``_profile_steps`` is one long function on purpose: it integrates a row's whole loop (shaper,
-position reference, PI, tilt limit and lag, drag, the vertical laws, the land detector) over
+position reference, PI(D), tilt limit and lag, drag, the vertical laws, the land detector) over
 many physics steps with the state in registers; split into functions over the same scalars it
 would pass two dozen of them in and out at every step of every row (docs/performance.md: the
 plant is most of a mock tick). The comments mark its stages.
@@ -38,6 +38,10 @@ from sim_backend.laws import (
     _VELOCITY,
     INTEGRAL_MAX,
 )
+
+# One column of a row's state past sim_backend.laws' eleven: the D term's low-passed acceleration.
+_D_ACCEL = 11
+STATE_COLUMNS = 12
 
 
 @numba.njit(cache=True, nogil=True)
@@ -200,6 +204,8 @@ def _profile_steps(
         alpha = min(1.0, h / row[12]) if row[12] > 0 else 1.0  # the tilt's lag over one step
         jerk_step, capped, climb, descent, land_speed, land_alt = jerk * h, row[13], row[14], row[15], row[16], row[17]
         land_lean, land_trigger, spool, accel_z_step, brake_delay = row[18], row[19], row[20], row[21] * h, row[22]
+        drag_linear, vel_d = row[23], row[24]
+        d_alpha = min(1.0, h / row[25]) if row[25] > 0 else 1.0  # the D's low-pass over one step
         vd, ad, p_ref, p_own = state[i, _VD], state[i, _AD], state[i, _P_REF], state[i, _P_OWN]
         integral, thrust, v, limit = state[i, _INTEGRAL], state[i, _THRUST], state[i, _V], state[i, _LIMIT]
         last_pos_err, last_v_err, land_v0 = state[i, _LAST_POS], state[i, _LAST_V], state[i, _LAND_V0]
@@ -288,6 +294,8 @@ def _profile_steps(
             if abs(integral) > INTEGRAL_MAX:
                 integral *= INTEGRAL_MAX / abs(integral)
             request = ad + vel_p * v_err + integral
+            if vel_d > 0.0:  # PX4's D: on the measured acceleration, low-passed (no kick from a step)
+                request -= vel_d * state[i, _D_ACCEL]
             request_n = abs(request)
             if request_n > lean:
                 limit = request / request_n
@@ -297,7 +305,14 @@ def _profile_steps(
                 limit = 0j
             # The tilt follows with a lag; the airframe flies against drag.
             thrust += (request - thrust) * alpha
-            v += (thrust - drag * abs(v) * v) * h
+            accel_v = thrust - drag * abs(v) * v
+            if drag_linear > 0.0:  # (a branch: a profile without it computes exactly what it did)
+                accel_v -= drag_linear * v
+            if vel_d > 0.0:  # the velocity's derivative over this step, for the D at the next one.
+                # In the state array, not a local: one more value carried through the loop cost
+                # every row 30-40 % of its time (register pressure), D or none.
+                state[i, _D_ACCEL] += (accel_v - state[i, _D_ACCEL]) * d_alpha
+            v += accel_v * h
             if stuck:  # on the surface: it moves with it, whatever its controller asks for
                 v = surfaces[k]
                 p += v * h

@@ -2,8 +2,9 @@
 
 A profile is a set of numbers for the one plant (``sim_backend.plant``) that both mocks use:
 ``ideal`` is the paper's p' = u; ``arducopter`` is fitted to what real ArduCopter SITL did with
-gcs's setpoints (``sim_backend/data/arducopter-sitl/``, docs/sitl.md has the fit); ``px4``
-comes from PX4's documented default parameters and has not been measured.
+gcs's setpoints in GUIDED (``sim_backend/data/arducopter-sitl/``), ``px4`` to what real PX4 SITL
+(its built-in SIH quad) did with the same setpoints in OFFBOARD (``sim_backend/data/px4-sitl/``),
+each by ``python -m sim_backend.fit`` (docs/sitl.md has both fits).
 
 The horizontal velocity loop of a profile, in the order a setpoint goes through it:
 
@@ -17,18 +18,26 @@ The horizontal velocity loop of a profile, in the order a setpoint goes through 
    limited by ``accel_max``) pulls the vehicle back onto it (ArduPilot stabilises position in
    GUIDED velocity control; PX4 does not for velocity-only setpoints: ``pos_p`` 0).
 4. A PI velocity loop (``vel_p``, ``vel_i``) plus the shaper's acceleration as feed-forward asks
-   for an acceleration, limited by the tilt (``lean_accel_max`` = g tan(angle max)).
+   for an acceleration, limited by the tilt (``lean_accel_max`` = g tan(angle max)). PX4's is a
+   PID whose D (``vel_d``) acts on the measured acceleration, low-passed at ``vel_d_lp_hz``, not
+   on the error: a step of the setpoint gives it no kick.
 5. The airframe tilts to it with a lag ``attitude_tau_s``, and flies against quadratic drag
-   (``drag``: a = -drag |v| v).
+   (``drag``: a = -drag |v| v; ArduCopter SITL's) and linear drag (``drag_linear``: a =
+   -drag_linear v; PX4 SIH's). Against a linear drag a PI loop's P alone holds only
+   P / (P + drag_linear) of a step, and the integrator brings the rest slowly: PX4 SITL's creep.
 
 Landing (mode LAND): down at ``descent_rate``, slowing to ``land_speed`` below ``land_alt_low``
 (from the vertical speed it had, at ``accel_z``); horizontally it keeps the velocity it came in
 with for ``land_brake_delay_s``, then brakes through the same loop and holds where it stopped. On the
 ground the vehicle cannot move, but its position controller still asks for whatever lean its
 errors call for: the land detector declares a landing only after ``land_trigger_s`` on the
-ground with that request below ``land_lean_accel`` (ArduCopter: a 15 degree lean). A copter that
-touches down before its brake has ended keeps asking, its integrator winding up, and never
-lands, as SITL did (the data's README).
+ground with that request below ``land_lean_accel`` (ArduCopter: a 15 degree lean; PX4's detector
+does not look at it), once ``land_spool_s`` has passed there. A copter that touches down before
+its brake has ended keeps asking, its integrator winding up, and never lands, as ArduCopter SITL
+did (the data's README).
+
+Every number has a default that leaves the loop without it (no D, no linear drag, ...): a profile
+that does not name one computes exactly what it did before the number existed.
 """
 
 from __future__ import annotations
@@ -54,9 +63,12 @@ class VehicleProfile:
     pos_p: float = 0.0  # 1/s
     vel_p: float = 0.0  # 1/s
     vel_i: float = 0.0  # 1/s^2
+    vel_d: float = 0.0  # s: D on the measured acceleration, not on the error (PX4's MPC_XY_VEL_D_ACC)
+    vel_d_lp_hz: float = math.inf  # the D's low-pass on that acceleration (PX4's MPC_VELD_LP; inf: none)
     lean_accel_max: float = math.inf  # m/s^2
     attitude_tau_s: float = 0.0
-    drag: float = 0.0  # 1/m
+    drag: float = 0.0  # 1/m: quadratic, a = -drag |v| v
+    drag_linear: float = 0.0  # 1/s: linear, a = -drag_linear v (PX4 SIH's SIH_KDV / SIH_MASS)
     max_speed: float = math.inf  # m/s, the autopilot's own cap on a velocity setpoint
     climb_rate: float = 5.0  # m/s, take-off
     descent_rate: float = 5.0  # m/s, LAND above land_alt_low
@@ -74,7 +86,11 @@ class VehicleProfile:
         (a setpoint beyond it is never reached; inf for the ideal vehicle)."""
         if self.ideal:
             return math.inf
-        cruise = math.sqrt(self.lean_accel_max / self.drag) if self.drag > 0.0 else math.inf
+        lean, quadratic, linear = self.lean_accel_max, self.drag, self.drag_linear
+        if linear > 0.0:  # lean = quadratic v^2 + linear v, in the form that holds for quadratic 0
+            cruise = 2.0 * lean / (linear + math.sqrt(linear * linear + 4.0 * quadratic * lean))
+        else:
+            cruise = math.sqrt(lean / quadratic) if quadratic > 0.0 else math.inf
         return min(self.max_speed, cruise)
 
     def replace(self, **changes: float) -> VehicleProfile:
@@ -128,31 +144,49 @@ ARDUCOPTER = VehicleProfile(
     land_trigger_s=1.0,  # LAND_DETECTOR_TRIGGER_SEC
 )
 
-# Not measured: PX4's documented defaults for a multicopter in OFFBOARD velocity control.
-# Velocity-only setpoints go straight to the velocity PID (no trajectory smoothing, no position
-# hold); MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4, MPC_TILTMAX_AIR 45 deg, MPC_XY_VEL_MAX 12 m/s,
-# MPC_TKO_SPEED 1.5 m/s, MPC_LAND_SPEED 0.7 m/s; the land detector (LNDMC_*) declares a landing
-# about 0.9 s after ground contact at low thrust. Delay, tilt lag and drag are assumptions (an
-# airframe like the one fitted above).
+# Fitted to PX4 SITL's offboard-velocity-response.csv by ``python -m sim_backend.fit --profile px4``
+# (docs/sitl.md; the data's README says what shapes it). OFFBOARD velocity-only setpoints go
+# straight into PX4's velocity PID: no shaper, no position hold, only the tilt limit caps the
+# acceleration (MPC_ACC_HOR, MPC_JERK_* have no effect). The airframe is SIH's quad, whose drag
+# is linear. What the fit searched and what it kept is ``sim_backend.fit.PX4_SITL_DATA``.
 PX4 = VehicleProfile(
     name="px4",
-    measured=False,
-    source="PX4 default parameters (MPC_*, LNDMC_*), not measured",
-    delay_s=0.05,
+    measured=True,
+    source=(
+        "fitted to PX4 SITL (PX4-Autopilot main 02e73e3b, SIH sihsim_quadx, airframe 10040, default"
+        " parameters), OFFBOARD velocity setpoints"
+    ),
+    delay_s=0.1280,  # fitted; from the send (the data's dead time: 0.11-0.21 s)
     shaped=False,
     pos_p=0.0,
-    vel_p=1.8,
-    vel_i=0.4,
-    lean_accel_max=G * math.tan(math.radians(45.0)),
-    attitude_tau_s=0.1,
-    drag=0.0343,
-    max_speed=12.0,
-    climb_rate=1.5,
-    descent_rate=1.0,
+    vel_p=1.8,  # MPC_XY_VEL_P_ACC
+    vel_i=0.4,  # MPC_XY_VEL_I_ACC
+    vel_d=0.06754,  # fitted (MPC_XY_VEL_D_ACC is 0.2: sim_backend.fit says why the model needs less)
+    vel_d_lp_hz=5.0,  # MPC_VELD_LP
+    lean_accel_max=G * math.tan(math.radians(45.0)),  # MPC_TILTMAX_AIR (the data's tilt: 44.2-44.8 deg)
+    attitude_tau_s=0.1137,  # fitted
+    drag=0.0,
+    drag_linear=1.005,  # fitted; SIH_KDV / SIH_MASS = 1 N/(m/s) / 1 kg
+    max_speed=12.0,  # MPC_XY_VEL_MAX (never reached: tilt and drag end at 9.8 m/s)
+    # Take-off, as the data's copter took off (in OFFBOARD on a position setpoint 10 m up): 9.7 m
+    # 8.2 s after arming, "Takeoff detected" at 1.8 s, then MPC_TKO_RAMP_T's 3 s ramp up to
+    # MPC_Z_VEL_MAX_UP 3 m/s and the position loop's approach: 1.2 m/s on average from arming.
+    climb_rate=1.2,
+    # LAND (NAV_LAND, accepted): MPC_Z_V_AUTO_DN 1.5 m/s above MPC_LAND_ALT1 10 m, slowing linearly
+    # to MPC_LAND_SPEED 0.7 m/s at MPC_LAND_ALT2 5 m (PX4 main's defaults). The plant has one step,
+    # from descent_rate to land_speed: at 6.88 m it takes the 4.76 s PX4's ramp takes from 10 to 5 m.
+    descent_rate=1.5,
     land_speed=0.7,
+    land_alt_low=6.88,
     accel_z=3.0,  # MPC_ACC_DOWN_MAX
-    land_alt_low=10.0,
-    land_lean_accel=math.inf,
+    land_lean_accel=math.inf,  # PX4's land detector does not look at the lean asked for
+    # "Landing detected" came 13-21 s after NAV_LAND from 6-16 m (the data's README), 4.3-4.8 s
+    # after the descent above reaches the ground. The land detector's hystereses are 0.9 s
+    # (ground contact 0.35, maybe landed 0.25, landed 0.3: MulticopterLandDetector.h); the rest
+    # is the throttle's fall to the detector's low-thrust level (the z velocity loop,
+    # MPC_Z_VEL_P_ACC 4, I 2, winding down against the 0.7 m/s it cannot descend): inferred,
+    # 3.6 s. "Disarmed by landing" came 2 s later (COM_DISARM_LAND).
+    land_spool_s=3.6,
     land_trigger_s=0.9,
 )
 

@@ -4,9 +4,10 @@
 rate (gcs.control.response). For a profile it is measured here: one vehicle of that profile on
 the plant (sim_backend.plant), hovering, given a setpoint step small enough that no limit of its
 velocity loop (acceleration, jerk, tilt) is reached, its position read at every tick. Since the
-profile is fitted to real ArduCopter SITL, so is this model; and it holds on the real vehicle as
-long as gcs's commands stay within the autopilot's acceleration limit, which model_based's
-command shaping sees to.
+profile is fitted to real SITL (ArduCopter's, PX4's), so is this model, the slow creep of PX4's
+velocity integrator against SIH's linear drag included (``HORIZON_S``); and it holds on the real
+vehicle as long as gcs's commands stay within the autopilot's acceleration limit, which
+model_based's command shaping sees to.
 """
 
 from __future__ import annotations
@@ -23,7 +24,12 @@ from sim_backend.profiles import VehicleProfile
 
 STEP_MPS = 0.01  # small: the shaper's jerk limit is not reached (it would be from about 0.1 m/s)
 SETTLED = 1e-4  # the step's displacement per tick within this (relative) of the step: settled
-HORIZON_S = 20.0  # at most this long (PX4's slow velocity integrator needs about 15 s)
+# At most this long. PX4's velocity loop on SIH's linear drag settles slowly: its P alone holds 64 %
+# of a step, the integrator brings the rest at about 0.15 /s, and a small step's velocity is within
+# SETTLED only after 55 s (2.6 s of lag, most of it in that tail). Cut at 20 s, as it was, 1.6 % of
+# the step was still to come, and the renormalised model missed the plant's small moves by 1.6
+# times what tests/control/test_response.py allows.
+HORIZON_S = 90.0
 
 
 @lru_cache(maxsize=64)
@@ -52,7 +58,12 @@ def measure_response(profile: VehicleProfile, dt: float, physics_hz: float = 100
 
 def vehicle_model(profile: VehicleProfile, dt: float) -> VehicleModel:
     """model_based's model of a vehicle of ``profile``: its response, and the acceleration it
-    follows (the shaper's limit, or the tilt's where that is lower), and the fastest it flies."""
+    follows (the shaper's limit, or the tilt's where that is lower), and the fastest it flies.
+
+    For PX4 (no shaper) that is the tilt's 9.8 m/s^2, of which a linear drag takes v m/s^2 at v
+    m/s: the model's accel is the limit at rest. Half of it (what is left at half the top speed)
+    was measured too (one UAV in the 2 m/s gusts, the step of coverage-loop.yaml): 3.9 mm instead
+    of 7.9 mm of gust error, the step within 1 m at 16.4 s instead of 14.7 s; no reason to change."""
     return VehicleModel(
         measure_response(profile, dt), min(profile.accel_max, profile.lean_accel_max), profile.top_speed
     )

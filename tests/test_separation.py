@@ -154,7 +154,7 @@ def test_a_mock_fleet_started_from_one_point_in_one_layer_is_kept_apart(tmp_path
 @pytest.mark.parametrize(
     ("vehicle", "duration", "top_speed"),
     [
-        ("px4", 70.0, 12.0),  # the leave at 30 s and the return at 60 s: returning UAVs orbit the boat
+        ("px4", 70.0, 9.76),  # the leave at 30 s and the return at 60 s: returning UAVs orbit the boat
         ("arducopter", 25.0, 11.2),  # the convergence from the spot: FATII asks for 60 m/s
     ],
 )
@@ -221,3 +221,16 @@ def test_take_off_turns_by_hand():
     assert way_out(0, [1, 0], 5.0) is None  # the last stays on the spot
     _, far8 = way_out(0, list(range(8)), 5.0)
     assert 2.0 * far8 * math.sin(math.pi / 8) == pytest.approx(6.0)  # neighbours 6 m apart
+
+
+def test_a_vehicle_up_before_the_mission_is_held_on_its_spot():
+    """Zero velocity holds no position on PX4 (SIH's quads wandered 2-3 m in 20 s of it, and
+    two that took off 5 m apart began the mission 4.3 m apart): pulled back, gently."""
+    from gcs.safety.takeoff import HOLD_SPEED, hold_spot_velocity
+
+    spot = np.array([100.0, 150.0])
+    assert np.allclose(hold_spot_velocity(spot, spot), 0.0)
+    pull = hold_spot_velocity(spot + np.array([0.8, 0.0]), spot)
+    assert pull[0] < 0.0 and pull[1] == 0.0 and abs(pull[0]) < HOLD_SPEED  # back, in proportion
+    far = hold_spot_velocity(spot + np.array([30.0, 40.0]), spot)
+    assert np.isclose(np.hypot(*far), HOLD_SPEED) and np.allclose(far / HOLD_SPEED, [-0.6, -0.8])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gcs.battery import Phase
-from gcs.record.summary import ALTITUDE_GAP_M, BLOCK_TICKS, PHASES, RunMetrics
+from gcs.record.summary import BLOCK_TICKS, BREACH_GAP_M, PHASES, RunMetrics
 
 DT = 0.1
 
@@ -68,7 +68,7 @@ def random_run(seed: int = 7, n: int = 5, ticks: int = 3 * BLOCK_TICKS + 132) ->
         error[2] = rng.uniform(6, 12)
         error = np.where(covering & (rng.random(n) > 0.02), error, np.nan)
         airborne = covering | (rng.random(n) < 0.5)
-        altitude = 10.0 + 0.5 * rng.integers(0, 10, n)  # some pairs exactly ALTITUDE_GAP_M apart
+        altitude = 10.0 + 0.5 * rng.integers(0, 10, n)  # some pairs exactly BREACH_GAP_M apart
         soc = rng.uniform(0.2, 1.0, n)
         soc[rng.random(n) < 0.1] = np.nan
         fence = np.where(rng.random(n) < 0.05, rng.uniform(0, 3, n), 0.0) if k >= 450 else None
@@ -114,7 +114,7 @@ def per_tick(ticks: list[tuple[Any, ...]], settle_s: float, arrival_m: float, mi
                 d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
                 if cov[i] and cov[j]:
                     closest = min(closest, d)
-                if air[i] and air[j] and abs(alt[i] - alt[j]) < ALTITUDE_GAP_M:
+                if air[i] and air[j] and abs(alt[i] - alt[j]) < BREACH_GAP_M:
                     a, b = (labels[min(max(int(p), 0), PHASES - 1)] for p in (phase[i], phase[j]))
                     key = (f"u{i}-u{j}", f"{a}/{b}")
                     pairs[key] = min(pairs.get(key, math.inf), d)

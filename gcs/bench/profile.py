@@ -1,10 +1,12 @@
-"""``gcs bench profile``: how close a vehicle profile comes to what real ArduCopter SITL did.
+"""``gcs bench profile``: how close a vehicle profile comes to what real SITL did.
 
-Two measurements of real SITL (``sim_backend/data/arducopter-sitl/``, its README): the GUIDED
-velocity response to steps and sines, replayed through the plant (``sim_backend.fit``); and the
-whole coverage loop of ``coverage-loop.yaml`` (two copters, k = 1.5, proportional and FATII),
-flown again on the in-process mock with the profile, compared by the largest tracking error:
-where its minima fall, and from when on it stays below 1 m.
+The measurements (``sim_backend/data/*-sitl/``, their READMEs): the velocity response to steps and
+sines of ArduCopter SITL in GUIDED and of PX4 SITL (SIH) in OFFBOARD, replayed through the plant
+(``sim_backend.fit``), each profile against its own autopilot's (``ideal`` against ArduCopter's),
+and PX4's against both its runs; and, for ArduCopter only (PX4 SITL has not flown it), the whole
+coverage loop of ``coverage-loop.yaml`` (two copters, k = 1.5, proportional and FATII), flown again
+on the in-process mock with the profile, compared by the largest tracking error: where its minima
+fall, and from when on it stays below 1 m.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from scipy.signal import find_peaks
 
 from gcs.config import load_fleet
 from gcs.run import RunOptions, run_fleet
-from sim_backend.fit import DATA, compare, format_comparison, plot_comparison
+from sim_backend.fit import ARDUCOPTER_DATA, DATA, compare, dataset_for, format_comparison, plot_comparison
 from sim_backend.profiles import profile as profile_named
 
 LOOP_FLEET = DATA / "coverage-loop.yaml"
@@ -115,9 +117,43 @@ def plot_loop(comparison: dict[str, Any], out: Path, vehicle: str) -> None:
 
 
 def bench_profile(vehicle: str, plot: Path | None, json_out: Path | None) -> int:
-    report = compare(profile_named(vehicle))
+    data = dataset_for(vehicle)
+    chosen = profile_named(vehicle)
+    report = compare(chosen, data=data)
     print(format_comparison(report))
-    loop = loop_comparison(vehicle)
+    figures = {k: v for k, v in report.items() if k != "model_velocity"}
+    if data.repeat is not None:  # a second run of the same flight, not fitted to
+        repeat = compare(chosen, data.repeat, data=data)
+        print(format_comparison(repeat))
+        figures["repeat"] = {k: v for k, v in repeat.items() if k != "model_velocity"}
+    loop = loop_comparison(vehicle) if data is ARDUCOPTER_DATA else None
+    if loop is not None:
+        _print_loop(loop, vehicle)
+        figures["coverage_loop"] = {k: {n: v for n, v in row.items() if n != "curves"} for k, row in loop.items()}
+    if plot is not None:
+        plot_comparison(report, plot, data=data)
+        written = [plot]
+        if loop is not None:
+            written.append(plot.with_name(plot.stem + "-loop" + plot.suffix))
+            plot_loop(loop, written[-1], vehicle)
+        print("figures: " + ", ".join(map(str, written)))
+    if json_out is not None:
+        json_out.write_text(json.dumps(_nan_as_null(figures), indent=2, default=float) + "\n")
+    return 0
+
+
+def _nan_as_null(value: Any) -> Any:
+    """The figures with a level not reached (nan, PX4's t90) as JSON's null: NaN is not JSON."""
+    if isinstance(value, dict):
+        return {k: _nan_as_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_nan_as_null(v) for v in value]
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def _print_loop(loop: dict[str, Any], vehicle: str) -> None:
     print(f"coverage-loop.yaml on the {vehicle} profile against ArduCopter SITL (the largest error):")
     for kind, row in loop.items():
         sitl, model = row["sitl"], row["model"]
@@ -129,13 +165,3 @@ def bench_profile(vehicle: str, plot: Path | None, json_out: Path | None) -> int
             f" mock {row['last_5s']['model'][0]:.1f} to {row['last_5s']['model'][1]:.1f} m;"
             f" settled rms on the mock {model['settled_rms_m']:.2f} m"
         )
-    if plot is not None:
-        plot_comparison(report, plot)
-        loop_png = plot.with_name(plot.stem + "-loop" + plot.suffix)
-        plot_loop(loop, loop_png, vehicle)
-        print(f"figures: {plot}, {loop_png}")
-    if json_out is not None:
-        figures = {k: v for k, v in report.items() if k != "model_velocity"}
-        figures["coverage_loop"] = {k: {n: v for n, v in row.items() if n != "curves"} for k, row in loop.items()}
-        json_out.write_text(json.dumps(figures, indent=2, default=float) + "\n")
-    return 0

@@ -57,7 +57,7 @@ class SimConfig(Strict):
 
     vehicle: VehicleKind = Field(
         default="ideal",
-        description="vehicle profile: ideal (p' = u), arducopter (fitted to SITL), px4 (PX4 defaults, not measured)",
+        description="vehicle profile: ideal (p' = u), arducopter (fitted to SITL), px4 (fitted to PX4 SIH SITL)",
     )
     max_speed: Speed | None = Field(
         default=None, description="the vehicles' own speed limit, m/s; default: the profile's"

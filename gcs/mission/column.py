@@ -125,7 +125,8 @@ class BoatColumn:
             s.set_phase(s.row[uav], READY, t)
             events.append(Event(t, uav, "charged"))
         self._launch(t, decisions, tel, usv, up, landing_now, events)
-        for uav in self._cleared_to_land(decisions, tel, usv.position, up, landing_now):
+        # Nobody lands on a boat not heard for the link timeout: they wait where it was last heard.
+        for uav in self._cleared_to_land(decisions, tel, usv.position, up, landing_now) if usv.fresh else ():
             vehicles[uav].land()  # it keeps tracking the USV on the way down
             s.set_phase(s.row[uav], LANDING, t)
         # A layer is held on the way home and while waiting: one landing leaves it (and the boat's

@@ -69,6 +69,7 @@ class FleetManager:
         self.column = BoatColumn(self.state, backend, controller, scheduler, fence, radius, keep, self.guards.accel)
         self.targets = Targets(self.state, region, config, scheduler, keep)
         self.outcome = Outcome(self.state, fence, radius)
+        self._usv_fresh = True  # a real boat heard within the link timeout (the fleet file's: always)
 
     def tick(self, t: float, dt: float) -> TickRecord:
         started = time.perf_counter()
@@ -81,6 +82,9 @@ class FleetManager:
             phase[:] = np.where(tel.flight == FLYING, COVERING, CHARGING)
         for uav, kind, detail in self.backend.drain_events():  # what the autopilots said
             events.append(Event(t, uav, kind, detail))
+        if usv.fresh != self._usv_fresh:
+            self._usv_fresh = usv.fresh
+            events.append(usv_event(t, usv))
         region, repaired = self.region.outline_at(t)
         fence_shape = self.fence.shape_at(region, t) if self.fence is not None else None
         # 2. Phases, 3. the scheduler through the boat's column.
@@ -151,3 +155,17 @@ class FleetManager:
         """Tell every vehicle to stop: on exit, interrupt or error, nothing keeps streaming."""
         for vehicle in self.backend.vehicles.values():
             vehicle.hold()
+
+
+def usv_event(t: float, usv: UsvTelemetry) -> Event:
+    """A real boat lost (its position older than the link timeout) or heard again."""
+    if usv.fresh:
+        return Event(t, "usv", "usv_heard", "its position is fresh again: landings resume")
+    where = f"({usv.position[0]:.0f}, {usv.position[1]:.0f})"
+    return Event(
+        t,
+        "usv",
+        "usv_lost",
+        f"its position is {usv.age_s:.1f} s old: nobody lands until it is heard again;"
+        f" UAVs sent home wait in their layers near where it was, {where}",
+    )

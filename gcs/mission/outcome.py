@@ -19,7 +19,7 @@ from gcs.mission.kernels import tick_outcome
 from gcs.mission.records import Event, TickRecord
 from gcs.mission.state import MissionState
 from gcs.mission.targets import NO_POINTS, Cells, Controlled
-from gcs.safety import ALTITUDE_GAP_M
+from gcs.safety import BREACH_GAP_M
 from gcs.safety.fence import Fence, FenceShape, fence_outside
 from gcs.vehicles.base import FleetTelemetry
 
@@ -63,7 +63,7 @@ class Outcome:
             np.ascontiguousarray(ra), np.ascontiguousarray(rb),
             fence_shape.a if dense else NO_POINTS, fence_shape.b if dense else NO_POINTS, given,
             self.fence.low if fence_on else 0.0, self.fence.high if fence_on else 0.0,
-            2.0 * self.separation_radius, ALTITUDE_GAP_M, self._outside, self._out_of_band,
+            2.0 * self.separation_radius, BREACH_GAP_M, self._outside, self._out_of_band,
         )  # fmt: skip
         if self.separation_radius > 0.0 and (first.size or self._breaching):
             self._breaches(t, first, second, apart, events)
@@ -110,7 +110,7 @@ class Outcome:
         events: list[Event],
     ) -> None:
         """The pairs (``first``, ``second``: rows; ``apart``: m in the plane) of airborne UAVs
-        closer than the separation and within ALTITUDE_GAP_M in altitude: an event when one
+        closer than the separation and within BREACH_GAP_M in altitude: an event when one
         begins (and not again until it has ended)."""
         s = self.state
         now: set[tuple[int, int]] = set()

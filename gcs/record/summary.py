@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from gcs.battery import Phase
-from gcs.safety import ALTITUDE_GAP_M
+from gcs.safety import BREACH_GAP_M
 
 
 @lru_cache(maxsize=65)
@@ -195,7 +195,7 @@ class RunMetrics:
     _outside: int = 0
     _low_soc: float = math.inf
     _n: int = 0
-    min_separation_m: float = 5.0  # safety.min_separation_m: closer (and within ALTITUDE_GAP_M) is a breach
+    min_separation_m: float = 5.0  # safety.min_separation_m: closer (and within BREACH_GAP_M) is a breach
     _pair_best: NDArray[np.float64] | None = None  # (pairs, phase pairs) closest approach in the plane
     _breach_ticks: int = 0
     _fence_ticks: int = 0  # ticks with a UAV outside the fence's polygon, and the farthest out
@@ -334,7 +334,7 @@ class RunMetrics:
         altitude: NDArray[np.float64],
         phase: NDArray[np.int64],
     ) -> None:
-        """Every airborne pair within ALTITUDE_GAP_M of each other's altitude, over (ticks, n)
+        """Every airborne pair within BREACH_GAP_M of each other's altitude, over (ticks, n)
         rows: its distance in the plane, kept per pair of phases (the closest approach), and the
         ticks with any a breach."""
         ticks, n = airborne.shape
@@ -347,7 +347,7 @@ class RunMetrics:
         step = max(1, PAIR_CHUNK // a.size)
         for lo in range(0, ticks, step):
             up, alt = airborne[lo : lo + step], altitude[lo : lo + step]
-            near = up[:, a] & up[:, b] & (np.abs(alt[:, a] - alt[:, b]) < ALTITUDE_GAP_M)
+            near = up[:, a] & up[:, b] & (np.abs(alt[:, a] - alt[:, b]) < BREACH_GAP_M)
             row, pair = np.nonzero(near)
             if not row.size:
                 continue
@@ -363,12 +363,12 @@ class RunMetrics:
 
     def separation(self, ids: list[str] | None = None) -> dict[str, Any]:
         """The summary's ``separation``: the closest approach of every pair of airborne UAVs in
-        every pair of phases they met in (within ALTITUDE_GAP_M of altitude), and the ticks with a
+        every pair of phases they met in (within BREACH_GAP_M of altitude), and the ticks with a
         pair closer than ``min_separation_m``."""
         self._fold()
         out: dict[str, Any] = {
             "min_separation_m": self.min_separation_m,
-            "altitude_gap_m": ALTITUDE_GAP_M,
+            "altitude_gap_m": BREACH_GAP_M,
             "closest_m": None,
             "breach_ticks": self._breach_ticks,
             "pairs": {},

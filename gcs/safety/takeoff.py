@@ -22,6 +22,8 @@ from numpy.typing import NDArray
 from gcs.safety import ALTITUDE_GAP_M
 
 MOVE_OUT_SPEED = 2.0  # m/s: a vehicle sharing its spot and layer moves off it this fast
+HOLD_GAIN = 0.5  # 1/s: a vehicle up before the mission is pulled back to its spot this hard ...
+HOLD_SPEED = 1.0  # m/s: ... and at most this fast
 MOVE_OUT_MARGIN_M = 1.0  # and this much further than the separation
 CLIMBED_M = ALTITUDE_GAP_M + 1.0  # a vehicle this high is a layer above the next to take off
 
@@ -101,6 +103,15 @@ def move_out_velocity(
     if float(np.hypot(*(here - spot))) < far:
         return MOVE_OUT_SPEED * way, False
     return np.zeros(2), True
+
+
+def hold_spot_velocity(here: NDArray[np.float64], spot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The velocity that keeps a vehicle on its spot until the mission starts. A zero velocity
+    does not: PX4 holds no position under velocity setpoints, and SIH's quad was seen to wander
+    2-3 m in 20 s of them, so that copters that took off 5 m apart met inside the separation."""
+    pull = HOLD_GAIN * (np.asarray(spot, dtype=float) - np.asarray(here, dtype=float))
+    speed = float(np.hypot(*pull))
+    return pull if speed <= HOLD_SPEED else pull * (HOLD_SPEED / speed)
 
 
 def transit_layer(

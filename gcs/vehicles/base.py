@@ -68,6 +68,10 @@ class FleetTelemetry:
 class UsvTelemetry:
     position: NDArray[np.float64]  # (2,) ENU m: the density's centre and the landing pad
     velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    # False while a real boat's position is older than the link timeout: ``position`` is then
+    # where it was last heard (velocity zero), and nobody lands on it.
+    fresh: bool = True
+    age_s: float = 0.0  # how old ``position`` is (0: the fleet file's boat, always now)
 
 
 class Vehicle(ABC):

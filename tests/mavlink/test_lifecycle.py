@@ -241,6 +241,38 @@ def test_a_mavlink_boat_is_the_usv_and_a_tcp_endpoint_works(tmp_path):
             usv = backend.usv()
             assert usv.position[0] > 100.0  # it has moved east at 1 m/s from its start
             assert usv.velocity == pytest.approx([1.0, -0.5], abs=0.05)
+            assert usv.fresh
+            sim.boat.kill(time.monotonic())  # silent: the USV is where it was, not fresh, never the file's
+            wait_for(lambda: (backend._update(), not backend.usv().fresh)[1], "the boat to go stale", timeout=10.0)
+            stale = backend.usv()
+            assert stale.position[0] == pytest.approx(usv.position[0], abs=5.0) and stale.velocity.tolist() == [0, 0]
+            assert stale.age_s >= backend.config.mavlink.link_timeout_s
+        finally:
+            backend.hold_all_and_wait()
+            backend.close()
+
+
+@pytest.mark.slow(seconds=8)
+def test_a_configured_boat_not_there_keeps_the_mission_from_starting(tmp_path):
+    """The ArduRover boat closed its link at once, and gcs flew the whole mission on the fleet
+    file's kinematic USV (issue 29): a configured usv.endpoint is waited for, like a UAV."""
+    from gcs.config import load_fleet
+    from gcs.vehicles.base import PreflightError
+    from gcs.vehicles.mavlink.backend import MavlinkBackend
+
+    uavs = three_uavs()[:1]
+    served = fleet_file(tmp_path, uavs)
+    boat = {"start": [100, 100], "velocity": [1.0, 0.0], "endpoint": f"udpin:127.0.0.1:{free_port()}", "sysid": 250}
+    (tmp_path / "with-boat").mkdir()
+    path = fleet_file(tmp_path / "with-boat", uavs, usv=boat)
+    with mock_vehicles(served):  # serves the UAV, not the boat
+        backend = MavlinkBackend(load_fleet(path))
+        shown: list[dict[str, str]] = []
+        try:
+            with pytest.raises(PreflightError, match="usv"):
+                backend.preflight({"ardu": 4.0}, 6.0, lambda line: None, lambda: False, show=shown.append)
+            assert backend.vehicles["ardu"].stage.value == "flying"  # the UAV was ready; the boat was not
+            assert shown[-1]["usv"] == "a heartbeat from sysid 250"
         finally:
             backend.hold_all_and_wait()
             backend.close()
@@ -268,3 +300,27 @@ def test_the_preflight_says_each_refusal_once_with_its_count(tmp_path):
     summary = json.loads((tmp_path / "s.json").read_text())
     texts = [e for e in summary["events"] if e["kind"] == "statustext" and text in e.get("detail", "")]
     assert len(texts) == 2 and all("while getting ready" in e["detail"] for e in texts)
+
+
+@pytest.mark.slow(seconds=35)
+def test_a_px4_relaunched_the_moment_it_lands_flies_again(tmp_path):
+    """PX4 stays armed on the ground 2 s after "Landing detected" (COM_DISARM_LAND), and a
+    take-off begun then is disarmed under it: on real PX4 SIH a UAV relaunched the tick it landed
+    stood on the ground to the end of the run. Landed is now disarmed."""
+    uavs = three_uavs()[1:]
+    path = fleet_file(
+        tmp_path,
+        uavs,
+        battery={"schedule": [{"at": 2, "leave": ["px4a"]}, {"at": 3, "return": 1}]},  # charged before it lands
+        run={"duration": 22.0},
+    )
+    summary_path = tmp_path / "summary.json"
+    with mock_vehicles(path):
+        code, _, err = finish(
+            gcs("run", "--fleet", str(path), "--summary", str(summary_path), "--rrd", str(tmp_path / "r.rrd"))
+        )
+    assert code == 0, err
+    summary = json.loads(summary_path.read_text())
+    assert events_of(summary, "px4a") == ["leave", "landed", "charged", "launch", "rejoin"], summary["events"]
+    times = {e["kind"]: e["t"] for e in summary["events"] if e["uav"] == "px4a"}
+    assert times["launch"] - times["landed"] < 0.5  # relaunched at once

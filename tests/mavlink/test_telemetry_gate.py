@@ -266,3 +266,30 @@ def test_a_lost_acknowledgement_of_a_slow_stream_does_not_slow_the_positions():
     assert _run_stream_request(positions=True) == []  # positions at the rate asked: nothing legacy
     legacy = _run_stream_request(positions=False)  # no position stream: older firmware, perhaps
     assert len(legacy) == 1 and legacy[0].req_message_rate == 100 and legacy[0].start_stop == 1
+
+
+def test_a_disarmed_vehicle_s_position_settling_is_believed_unsaid():
+    """PX4 SIH's EKF2 moved its height by 2.1 m in 0.05 s some 7 s after boot, on the ground
+    (issue 29): every UAV reported "jump" before the mission. Disarmed, nothing flies."""
+    v, events, _ = flying_vehicle()
+    v._apply(wire(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)), now=0.05)  # disarmed
+    v._apply(wire(position(50_100, rel_alt_m=0.0)), now=0.1)  # found again, on the ground
+    said = len(events)
+    v._apply(wire(position(50_150, rel_alt_m=4.0)), now=0.15)  # 80 m/s, were it flying
+    assert v.position_seen and not v.armed and v.alt_amsl == 588.0
+    assert v.rel_alt == 0.0  # on the ground: height 0, whatever the estimate's reset
+    assert "jump" not in v.rejected and not [e for e in events[said:] if "jump" in e[2]]
+
+
+def test_the_height_is_the_amsl_altitude_above_the_ground_it_took_off_from():
+    """PX4 SIH's relative_alt jumped 1-2 m back and forth from take-off on (its home altitude
+    re-estimated every 2 s) while its AMSL altitude ran smooth: gcs measures the height itself."""
+    v, _, _ = flying_vehicle()  # found in the air at 10 m: its own relative_alt, once
+    assert v.rel_alt == 10.0
+    for k, jitter in enumerate((1.5, -0.2, 0.9, -0.4)):
+        said = mavlink.MAVLink_global_position_int_message(
+            50_050 + 50 * k, round(-35.363261 * 1e7), round(149.165230 * 1e7), 594_000,
+            round((10.0 + jitter) * 1e3), 0, 0, 0, 0,
+        )  # fmt: skip
+        v._apply(wire(said), now=0.05 * (k + 1))
+        assert v.rel_alt == 10.0 and "jump" not in v.rejected

@@ -35,8 +35,9 @@ def run(plant: VehiclePlant, seconds: float, dt: float = 0.02, t0: float = 0.0, 
 
 @pytest.mark.parametrize("profile", [ARDUCOPTER, PX4])
 def test_a_vehicle_asked_for_more_than_its_top_speed_flies_at_it(profile):
-    """top_speed (the cap gcs holds commands to): PX4's own cap; ArduCopter's is none, but its
-    lean limit against the drag ends at about 11 m/s, where a 60 m/s setpoint leaves it."""
+    """top_speed (the cap gcs holds commands to): where the lean limit meets the drag, below either
+    autopilot's own cap: ArduCopter's quadratic drag at about 11 m/s (GUIDED has no cap), SIH's
+    linear drag at 9.8 m/s (PX4's MPC_XY_VEL_MAX is 12); a 60 m/s setpoint leaves it there."""
     plant = flying(profile)
     plant.command_velocity(0, np.array([60.0, 0.0]), 0.0)
     run(plant, 30.0)
@@ -71,15 +72,37 @@ def test_arducopter_answers_late_and_with_limited_acceleration_and_jerk():
     assert v[-1] == pytest.approx(10.0, abs=0.3)  # SITL: 10.15 at that time
 
 
-def test_px4_takes_setpoints_without_a_shaper():
-    """Its velocity PID acts on the whole step at once: 63 % within 1 / MPC_XY_VEL_P_ACC plus its
-    delay and tilt lag, where ArduCopter's shaper takes 1.5 s."""
+def test_px4_takes_setpoints_without_a_shaper_and_creeps_to_them():
+    """Its velocity PID acts on the whole step at once: 10 % within its delay and tilt lag plus
+    0.06 s (ArduCopter's shaper, 0.4 s), 63 % in about 1 s. Then P alone holds P / (P + drag), 64 %,
+    against SIH's linear drag, and the rest comes only through the integrator: about 75 % after
+    2 s and 90 % after 8 s (PX4 SITL: 85-90 %), all of it only after half a minute."""
     plant = flying(PX4)
     plant.command_velocity(0, np.array([2.0, 0.0]), 0.0)
-    run(plant, PX4.delay_s + PX4.attitude_tau_s + 1.0 / PX4.vel_p)
-    assert plant.velocity[0, 0] > 0.63 * 2.0
-    run(plant, 6.0, t0=1.0)
-    assert plant.velocity[0, 0] == pytest.approx(2.0, abs=0.05)
+    shares = []
+    run(plant, 30.0, each=lambda t: shares.append(plant.velocity[0, 0] / 2.0))
+
+    def at(t: float) -> float:
+        return shares[round(t / 0.02)]
+
+    assert at(PX4.delay_s + PX4.attitude_tau_s + 0.06) > 0.1
+    assert at(1.0) > 0.6
+    assert 0.7 < at(2.0) < 0.8
+    assert 0.85 < at(8.0) < 0.93
+    assert shares[-1] == pytest.approx(1.0, abs=0.01)
+
+
+def test_px4_s_d_term_acts_on_the_measured_acceleration_not_on_the_step():
+    """MPC_XY_VEL_D_ACC: no kick when a step takes effect (the vehicle is not yet accelerating),
+    then less asked for while it accelerates."""
+    with_d, without = flying(PX4), flying(PX4.replace(vel_d=0.0))
+    for plant in (with_d, without):
+        plant.command_velocity(0, np.array([3.0, 0.0]), 0.0)
+        plant.advance(0.0, 0.14, 0.0)  # the step is in effect from the physics step at 0.13 s
+    assert with_d.lean_request[0] == without.lean_request[0] == pytest.approx(PX4.vel_p * 3.0, rel=0.01)  # P (and I)
+    for plant in (with_d, without):
+        plant.advance(0.14, 0.2, 0.14)
+    assert 0.0 < with_d.lean_request[0] < without.lean_request[0]
 
 
 def land(plant: VehiclePlant, seconds: float, t0: float = 0.0) -> list[float]:

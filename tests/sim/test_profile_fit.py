@@ -3,6 +3,7 @@
 ``sim_backend/data/arducopter-sitl/guided-velocity-response.csv`` is replayed through the plant
 with the profile: every step's t10 / t63 / t90 within 15 % of SITL's, each sine's gain within
 0.1 and phase within 20 deg at 8, 4 and 2 s (at 1 s the loop hardly follows at all).
+tests/sim/test_px4_profile_fit.py holds the px4 profile to PX4 SITL's data the same way.
 """
 
 from __future__ import annotations

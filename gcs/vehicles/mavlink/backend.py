@@ -25,7 +25,7 @@ from gcs.config import ConfigError, FleetConfig, signing_key
 from gcs.control import PAPER_GAIN
 from gcs.control.latency import latency_warning
 from gcs.geodesy import LocalFrame
-from gcs.safety.takeoff import clear_to_climb, move_out_velocity, spot_group, way_out
+from gcs.safety.takeoff import clear_to_climb, hold_spot_velocity, move_out_velocity, spot_group, way_out
 from gcs.vehicles.base import Backend, FleetTelemetry, PreflightError, UsvTelemetry
 from gcs.vehicles.mavlink.link import Link, LinkHub
 from gcs.vehicles.mavlink.repeats import Repeats
@@ -96,6 +96,8 @@ class MavlinkBackend(Backend):
             )
         self._usv_start = np.array(config.usv.start, dtype=float)
         self._usv_velocity = np.array(config.usv.velocity, dtype=float)
+        # A real boat's last known position and when it was heard (until then: its start, never).
+        self._usv_last: tuple[NDArray[np.float64], float] = (self._usv_start.copy(), -math.inf)
         self._owner = {(v.link.url, v.sysid): v.id for v in self._all()}  # (url, sysid) -> vehicle id
         self._foreign_said: set[tuple[int, int]] = set()
         self.hub = LinkHub(list(self.links.values()))
@@ -203,12 +205,21 @@ class MavlinkBackend(Backend):
         )
 
     def usv(self) -> UsvTelemetry:
-        if self.boat is not None and self.boat.position_seen:
-            east, north, _ = self.frame.to_enu(self.boat.lat, self.boat.lon, self.boat.alt_amsl)
-            v = self.boat.velocity_ned
-            return UsvTelemetry(np.array([float(east), float(north)]), np.array([v[1], v[0]]))
-        t = self.mission_time()
-        return UsvTelemetry(self._usv_start + self._usv_velocity * t, self._usv_velocity.copy())
+        """The boat: a real one as last heard (not fresh once older than the link timeout: where
+        it was, standing still), or, with no ``usv.endpoint``, the fleet file's, moving on."""
+        if self.boat is None:
+            t = self.mission_time()
+            return UsvTelemetry(self._usv_start + self._usv_velocity * t, self._usv_velocity.copy())
+        boat, now = self.boat, self.clock()
+        if boat.position_seen:
+            east, north, _ = self.frame.to_enu(boat.lat, boat.lon, boat.alt_amsl)
+            self._usv_last = (np.array([float(east), float(north)]), boat.position_heard)
+        position, heard = self._usv_last
+        age = now - heard
+        if boat.position_seen and boat.link_ok(now):
+            v = boat.velocity_ned
+            return UsvTelemetry(position.copy(), np.array([v[1], v[0]]), fresh=True, age_s=age)
+        return UsvTelemetry(position.copy(), np.zeros(2), fresh=False, age_s=age)
 
     # -- time ---------------------------------------------------------------------------------
 
@@ -301,6 +312,7 @@ class MavlinkBackend(Backend):
         start = self.clock()
         told: set[str] = set()
         moving_out: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}  # uav -> (spot, way, how far)
+        spots: dict[str, np.ndarray] = {}  # uav -> where it holds until the mission starts
         self._spot_groups: list[list[int]] = []
         shown: dict[str, str] = {}
         said: dict[tuple[str, str, str], int] = {}
@@ -312,6 +324,7 @@ class MavlinkBackend(Backend):
                     if vehicle.stage is Stage.GROUND and uav not in told and self._clear_to_climb(uav, told, altitudes):
                         vehicle.takeoff(altitudes[uav])
                         told.add(uav)
+                        spots[uav] = self.telemetry().position[list(self.vehicles).index(uav)]
                         way = self._way_out(uav, altitudes)
                         if way is not None:
                             moving_out[uav] = way
@@ -321,7 +334,9 @@ class MavlinkBackend(Backend):
                         here = self.telemetry().position[list(self.vehicles).index(uav)]
                         velocity, done = move_out_velocity(here, moving_out.get(uav))
                         if done:
-                            moving_out.pop(uav, None)
+                            if moving_out.pop(uav, None) is not None or uav not in spots:
+                                spots[uav] = here  # where it moved out to (or was found in the air)
+                            velocity = hold_spot_velocity(here, spots[uav])
                         vehicle.send_velocity(velocity)
                     waiting = vehicle.waiting_for(now, said=False)  # what it says is reported below
                     line = f"{vehicle.stage.value}" + (f", waiting for {waiting}" if waiting else "")
@@ -334,9 +349,11 @@ class MavlinkBackend(Backend):
                     first_said.setdefault(key, now)
                     if said[key] == 1:
                         report(f"{uav or 'link'}: {kind.replace('_', ' ')}: {detail}")
+                boat_waits = self._boat_waiting(now)
                 if show is not None:
-                    show({uav: v.waiting_for(now) or "ready" for uav, v in self.vehicles.items()})
-                if all(v.stage is Stage.FLYING for v in self.vehicles.values()) or stop():
+                    waits = {uav: v.waiting_for(now) or "ready" for uav, v in self.vehicles.items()}
+                    show(waits if self.boat is None else {**waits, "usv": boat_waits or "ready"})
+                if (all(v.stage is Stage.FLYING for v in self.vehicles.values()) and not boat_waits) or stop():
                     return
                 if self.clock() - start > timeout_s:
                     raise PreflightError(self._not_ready())
@@ -353,6 +370,20 @@ class MavlinkBackend(Backend):
                 (first_said[key] - end, key[0], key[1], f"{key[2]} (x{n} while getting ready)" if n > 1 else key[2])
                 for key, n in said.items()
             ]
+
+    def _boat_waiting(self, now: float) -> str:
+        """What a real boat waits for before the mission ("": ready, or no boat configured): it
+        is the density's centre and the pad, so the mission does not start without it."""
+        boat = self.boat
+        if boat is None:
+            return ""
+        if not boat.link.up:
+            return f"the link: {boat.link.transport.reason}, retrying"
+        if boat.autopilot is None:
+            return f"a heartbeat from sysid {boat.sysid}"
+        if not boat.position_seen or not boat.link_ok(now):
+            return "its position"
+        return ""
 
     def _takeoff_state(
         self, altitudes: dict[str, float]
@@ -414,6 +445,9 @@ class MavlinkBackend(Backend):
                 + (f"; last message: {last!r}" if last else "")
                 + ("" if v.link_ok(now) else "; link lost")
             )
+        boat_waits = self._boat_waiting(now)
+        if boat_waits:
+            parts.append(f"usv ({self.boat.link.url if self.boat else ''}): waiting for {boat_waits}")
         unknown = ", ".join(f"sysid {s} on {url}" for url, s, _ in self.hub.unknown)
         return "; ".join(parts) + (f" (also heard: {unknown})" if unknown else "")
 

@@ -14,6 +14,7 @@ its task and what it is doing.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable, Generator
 
@@ -28,6 +29,7 @@ PAD_PATIENCE_S = 5.0  # over the pad this long, never still against it: LAND tak
 HANDOVER_SPEED_MPS = 0.5  # at most this fast relative to the pad when LAND takes over (and "still")
 GROUND_ALT_M = 0.3  # relative altitude under which a landing UAV is on the ground
 STILL_ON_GROUND_S = 5.0  # still on the ground in LAND this long, not declared landed: gcs disarms it
+DISARM_AFTER_LANDING_S = 5.0  # landed and still armed this long (PX4: 2 s): gcs disarms it
 STREAM_RETRIES = 1  # resends of a stream request (then, if it stays slow or does not come, asked again)
 FORCE_DISARM = 21196.0  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: the autopilot thinks it still flies
 
@@ -305,5 +307,12 @@ class Lifecycle:
                 still_since = None  # refused, or still armed: keep watching, try again later
                 continue
             yield
+        # Landed is disarmed: PX4 stays armed on the ground for COM_DISARM_LAND (2 s) after
+        # "Landing detected", and a take-off begun then was disarmed under it on real SITL (PX4
+        # SIH: a UAV relaunched the tick it landed stood on the ground to the end of the run).
+        self.doing = "the disarm after landing"
+        if not (yield from self._wait_until(lambda: not self.armed, timeout=DISARM_AFTER_LANDING_S)):
+            with contextlib.suppress(CommandFailed):  # its own disarm did not come: gcs's
+                yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, done=lambda: not self.armed)
         self.doing = ""
         self.stage = Stage.GROUND

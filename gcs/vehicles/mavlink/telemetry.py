@@ -118,7 +118,8 @@ class TelemetryReceiver:
             self._position_stream_at = now
             if m.lat != 0 or m.lon != 0:
                 self.lat, self.lon = m.lat * 1e-7, m.lon * 1e-7
-                self.alt_amsl, self.rel_alt = m.alt * 1e-3, m.relative_alt * 1e-3
+                self.alt_amsl = m.alt * 1e-3
+                self.rel_alt = self._height(m.relative_alt * 1e-3)
                 self.velocity_ned = np.array([m.vx, m.vy, m.vz], dtype=float) * 1e-2
                 self.position_seen = True
                 self.position_heard = now
@@ -188,13 +189,15 @@ class TelemetryReceiver:
     def _plausible_move(self, m: Any, now: float) -> bool:
         """A position no vehicle could have flown to since the last one (a GPS glitch, a bad
         EKF reset) is rejected; if the vehicle keeps reporting the new place for JUMP_ACCEPT_S
-        it is believed (an EKF that re-anchored is the vehicle's own truth), and said."""
-        if not self.position_seen:
+        it is believed (an EKF that re-anchored is the vehicle's own truth), and said. A disarmed vehicle's
+        moves are believed at once, unsaid: not flying, it is its estimator settling (PX4 SIH's
+        EKF2 resets its height by about 2 m some 7-11 s after boot, on the ground)."""
+        if not self.position_seen or not self.armed:
             return True
         lat, lon = m.lat * 1e-7, m.lon * 1e-7
         north = (lat - self.lat) * METRES_PER_DEGREE
         east = (lon - self.lon) * METRES_PER_DEGREE * math.cos(math.radians(lat))
-        up = m.relative_alt * 1e-3 - self.rel_alt
+        up = m.alt * 1e-3 - self.alt_amsl
         elapsed = max(JUMP_MIN_DT_S, (m.time_boot_ms - self.time_boot_ms) * 1e-3)  # the vehicle's own clock
         jump = math.sqrt(north * north + east * east + up * up)
         if jump <= self.plausible_speed * elapsed:
@@ -208,6 +211,15 @@ class TelemetryReceiver:
         self._jump_since = None
         self._events(self.id, "position_jump", f"the position moved {jump:.0f} m and stayed there: believed")
         return True
+
+    def _height(self, relative_alt: float) -> float:
+        """The height above the ground it took off from: its AMSL altitude less the one it last
+        stood at, disarmed (found in the air, less the height it says). Not its relative_alt:
+        PX4 SIH's jumped 1-2 m back and forth several times a second, from take-off on, while
+        its AMSL altitude ran smooth (its home altitude re-estimated every 2 s)."""
+        if not self.armed or self._ground_amsl is None:
+            self._ground_amsl = self.alt_amsl - (0.0 if not self.armed else relative_alt)
+        return self.alt_amsl - self._ground_amsl
 
     def _restarted(self, now: float, why: str) -> None:
         """The autopilot restarted (or stopped flying under gcs): forget what it was, ask for its
@@ -223,6 +235,7 @@ class TelemetryReceiver:
         self.mode = ""
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.position_seen = False
+        self._ground_amsl = None
         self._jump_since = None
         self._arrival_lag.clear()
         self.gps_fix = 0

@@ -72,7 +72,8 @@ class MavlinkVehicle(TelemetryReceiver, Lifecycle, Vehicle):
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.lat = self.lon = 0.0
         self.alt_amsl = 0.0
-        self.rel_alt = 0.0
+        self.rel_alt = 0.0  # m above the ground it took off from (telemetry's _height)
+        self._ground_amsl: float | None = None
         self.velocity_ned = np.zeros(3)
         self.position_seen = False
         self.position_heard = -math.inf  # when the last position was accepted: liveness counts this
