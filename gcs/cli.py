@@ -134,7 +134,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     mav.add_argument("--duration", type=_positive_float, default=20.0, help="seconds flown per size")
     mav.add_argument("--per-endpoint", type=int, default=25, help="vehicles sharing each UDP endpoint")
     mav.add_argument("--json", type=Path, help="write the results here as JSON")
-    fit = bench_sub.add_parser("profile", help="a vehicle profile against real ArduCopter SITL (response, loop)")
+    fit = bench_sub.add_parser("profile", help="a vehicle profile against its real SITL measurements")
     fit.add_argument("--vehicle", default="arducopter", help="the profile (ideal, arducopter, px4)")
     fit.add_argument("--plot", type=Path, help="write the figures here (PNG; the loop's beside it, -loop.png)")
     fit.add_argument("--json", type=Path, help="write the figures here as JSON")
@@ -164,6 +164,12 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     cov.add_argument("--mean", help="mean of the Gaussian x,y in m (default: the region's centroid)")
     cov.add_argument("--seed", type=int, default=0, help="seed of the points")
     cov.add_argument("--json", type=Path, help="write the results here as JSON")
+    real = bench_sub.add_parser(
+        "sitl", help="fleet files on real ArduCopter, PX4 SIH and ArduRover SITL, beside their --mock predictions"
+    )
+    real.add_argument("--flight", action="append", default=[], help="only this flight (repeatable; default: all)")
+    real.add_argument("--json", type=Path, help="write the results here as JSON")
+    real.add_argument("--keep", type=Path, help="keep each flight's autopilot folders, logs and recordings here")
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -354,6 +360,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if cores is not None and min(cores) < 1:
             raise ConfigError("--cores", None, f"worker counts must be at least 1, got {args.cores}")
         return bench_sweep(args.fleet, args.runs, args.duration, args.overrides, cores, args.json)
+    if args.bench == "sitl":
+        from gcs.bench.sitl import bench_sitl
+
+        return bench_sitl(args.flight, args.json, args.keep)
     if args.bench == "coverage":
         from gcs.bench.coverage import bench_coverage
 
