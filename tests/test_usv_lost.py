@@ -68,3 +68,26 @@ def test_nobody_lands_on_a_boat_not_heard_and_landings_resume_once_it_is():
     assert [kind for _, _, kind in kinds if kind.startswith("usv_")] == ["usv_lost", "usv_heard"]
     assert not [t for t in landed if t < 25.0]  # none while the boat was not heard
     assert landed and landed[0] > 25.0  # and the one sent home landed once it was
+
+
+def test_a_uav_is_cleared_to_land_only_if_it_can_stop_over_the_pad():
+    """Cleared as it flew through the land radius at 8.6 m/s (real ArduCopter, after the UAV ahead
+    of it was lost), a UAV overshot the pad by 17 m and held the covering UAVs off their
+    centroids for 15 s. Whoever can stop against the boat within the radius is cleared (a vehicle
+    with no acceleration limit at once: the paper's case is unchanged)."""
+    from gcs.mission.column import BoatColumn
+    from gcs.vehicles.base import FleetTelemetry
+
+    boat = UsvTelemetry(np.array([100.0, 100.0]), np.array([2.0, 2.0]))
+    column = BoatColumn.__new__(BoatColumn)  # the check alone: no fleet needed
+    column.land_radius = 3.0
+
+    def tel(velocity: list[float]) -> FleetTelemetry:
+        here, up = np.array([[101.0, 100.0]]), np.array([10.0])
+        return FleetTelemetry(here, np.array([velocity]), up, np.array([0]), np.array([1.0]), np.array([True]))
+
+    column.accel = np.array([2.5])  # ArduCopter's WPNAV_ACCEL
+    assert column._stops_over_pad(0, tel([5.0, 2.0]), boat)  # 3 m/s against it: stops in 1.8 m
+    assert not column._stops_over_pad(0, tel([-6.0, -4.0]), boat)  # passing through: 28 m
+    column.accel = np.array([np.inf])  # the ideal vehicle stops at once
+    assert column._stops_over_pad(0, tel([-6.0, -4.0]), boat)

@@ -15,6 +15,8 @@ releases UAVs from the controller, and says each move as an event.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -51,9 +53,11 @@ class BoatColumn:
         separation_radius: float,
         keep_radius: float,
         accel: NDArray[np.float64],
+        land_radius: float = math.inf,
     ) -> None:
         """``separation_radius``: half the separation (0: none kept); ``keep_radius``: what the
-        buffered cells keep; ``accel``: each UAV's acceleration limit (inf: none)."""
+        buffered cells keep; ``accel``: each UAV's acceleration limit (inf: none);
+        ``land_radius``: how far from the pad a landing begins (``transit.land_radius``)."""
         self.state = state
         self.backend = backend
         self.controller = controller
@@ -62,6 +66,7 @@ class BoatColumn:
         self.separation_radius = separation_radius
         self.keep_radius = keep_radius
         self.accel = accel
+        self.land_radius = land_radius
         self._shared = altitude_shared(state.cruise, ALTITUDE_GAP_M)  # home in a transit layer
         self._any_shared = bool(self._shared.any())
         self._transit_held = False  # some UAV holds a transit layer (transit is not all NaN)
@@ -126,7 +131,7 @@ class BoatColumn:
             events.append(Event(t, uav, "charged"))
         self._launch(t, decisions, tel, usv, up, landing_now, events)
         # Nobody lands on a boat not heard for the link timeout: they wait where it was last heard.
-        for uav in self._cleared_to_land(decisions, tel, usv.position, up, landing_now) if usv.fresh else ():
+        for uav in self._cleared_to_land(decisions, tel, usv, up, landing_now) if usv.fresh else ():
             vehicles[uav].land()  # it keeps tracking the USV on the way down
             s.set_phase(s.row[uav], LANDING, t)
         # A layer is held on the way home and while waiting: one landing leaves it (and the boat's
@@ -175,22 +180,36 @@ class BoatColumn:
             events.append(Event(t, uav, "launch", decisions.why.get(uav, "")))
             up[row] = True  # in the way of the next, from now
 
+    def _stops_over_pad(self, row: int, tel: FleetTelemetry, boat: UsvTelemetry) -> bool:
+        """Whether a UAV at the boat can stop against it within the land radius (its speed
+        relative to the boat, at its acceleration limit; at once for one without a limit). One
+        cleared as it flew through the radius at 8.6 m/s (real ArduCopter SITL, after the UAV
+        ahead of it in the line was lost) overshot the pad by 17 m, and the covering UAVs were
+        held 3-10 m off their centroids, outside the pad's disc grown by that swing, for 15 s."""
+        accel = float(self.accel[row])
+        if not math.isfinite(accel) or accel <= 0.0:
+            return True
+        relative = float(np.hypot(*(tel.velocity[row] - boat.velocity)))
+        return relative * relative / (2.0 * accel) <= self.land_radius
+
     def _cleared_to_land(
         self,
         decisions: Decisions,
         tel: FleetTelemetry,
-        usv: NDArray[np.float64],
+        boat: UsvTelemetry,
         up: NDArray[np.bool_],
         landing_now: bool,
     ) -> list[str]:
-        """Who of those the scheduler lets land goes down now. Keeping the separation: the lowest
-        of those holding or on their way goes first, so that none descends through another (of
-        those in one layer, one altitude for several, the one nearest the boat), and only when
-        nobody is landing and the column is clear."""
-        cleared = decisions.land
+        """Who of those the scheduler lets land goes down now: only one that can stop over the
+        pad (``_stops_over_pad``). Keeping the separation: the lowest of those holding or on
+        their way goes first, so that none descends through another (of those in one layer, one
+        altitude for several, the one nearest the boat), and only when nobody is landing and the
+        column is clear."""
+        s, usv = self.state, boat.position
+        cleared = [uav for uav in decisions.land if self._stops_over_pad(s.row[uav], tel, boat)]
         if not cleared or self.separation_radius <= 0.0:
             return cleared
-        s, positions = self.state, tel.position
+        positions = tel.position
         homing = np.flatnonzero(in_phases(s.phase, WAITING, RETURNING) & (tel.flight == FLYING) & tel.link_ok)
         lowest = -1
         if homing.size:
@@ -200,6 +219,7 @@ class BoatColumn:
             lowest >= 0
             and not landing_now
             and s.phase[lowest] == WAITING
+            and s.ids[lowest] in cleared
             and self._path_clear(lowest, 0.0, float(tel.altitude[lowest]), positions, tel.altitude, up, at=usv)
         )
         return [s.ids[lowest]] if clear else []

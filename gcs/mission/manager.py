@@ -66,7 +66,8 @@ class FleetManager:
         self.guards = Guards(self.state, config, controller, stopping)
         radius, keep = self.guards.separation_radius, self.guards.keep_radius
         self.phases = PhaseMoves(self.state, backend, controller, config.transit)
-        self.column = BoatColumn(self.state, backend, controller, scheduler, fence, radius, keep, self.guards.accel)
+        accel, land_radius = self.guards.accel, config.transit.land_radius
+        self.column = BoatColumn(self.state, backend, controller, scheduler, fence, radius, keep, accel, land_radius)
         self.targets = Targets(self.state, region, config, scheduler, keep)
         self.outcome = Outcome(self.state, fence, radius)
         self._usv_fresh = True  # a real boat heard within the link timeout (the fleet file's: always)
