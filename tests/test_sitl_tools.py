@@ -66,6 +66,7 @@ def test_the_relay_carries_both_ways_keeps_senders_apart_and_goes_silent_when_cu
         s.close()
 
 
+@pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExceptionWarning")  # the relay's thread: no error
 def test_the_tcp_relay_carries_a_stream_and_drops_it_while_cut():
     """ArduPilot's SERIAL0 takes one TCP client: the relay is that client, gcs connects to it."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as server:

@@ -173,9 +173,11 @@ class LinkCutter:
                             sel.register(s, selectors.EVENT_READ)
                         pair[client], pair[upstream] = upstream, client
                         continue
+                    if sock not in pair:  # closed with its pair earlier in this batch
+                        continue
                     try:
                         data = sock.recv(65536)
-                    except (BlockingIOError, ConnectionError):
+                    except OSError:  # would block, reset: the next select says
                         continue
                     if not data:  # one side closed: close both; gcs reconnects
                         other = pair.pop(sock)
