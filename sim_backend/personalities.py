@@ -151,7 +151,7 @@ class Px4Sim(SimAutopilot):
     def relative_alt_error(self, now: float) -> float:
         """PX4 SIH's relative_alt, from its take-off on, jumped 1-2 m back and forth several times
         a second (its home altitude re-estimated), its AMSL altitude smooth: a square wave of
-        1.5 m, its half-period 0.15-0.5 s, fixed by the system id."""
+        1.5 m, its half-period 0.3-0.93 s, fixed by the system id."""
         if not self.armed:
             return 0.0
         period = 0.3 + 0.07 * (self.sysid % 10)

@@ -21,14 +21,22 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from gcs.bench.sitl_processes import REPO, SitlProcess, SitlProcesses, ardupilot_port, home_of, port_free
+from gcs.bench.sitl_processes import (
+    REPO,
+    SitlProcess,
+    SitlProcesses,
+    ardupilot_port,
+    home_of,
+    port_free,
+    px4_ports,
+)
 from gcs.geodesy import LocalFrame
 
 PX4_FIRST_INSTANCE = 0
@@ -66,7 +74,7 @@ def launch_fleet(
         lat, lon, alt = home_of(frame, east, north)
         kind = uav.get("autopilot") or defaults.get("autopilot", "ardupilot")
         if kind == "px4":
-            while any(not port_free(p, socket.SOCK_DGRAM) for p in (18570 + px4, 14580 + px4)):
+            while not all(port_free(p, socket.SOCK_DGRAM) for p in px4_ports(px4)):
                 px4 += 1
             process = processes.px4(px4, lat, lon, px4_port)
             px4 += 1
@@ -127,25 +135,22 @@ class LinkCutter:
         sel.register(front, selectors.EVENT_READ)
         self._ready.set()
         try:
-            while not self._stop.is_set():
-                for key, _ in sel.select(0.1):
-                    sock = key.fileobj
-                    assert isinstance(sock, socket.socket)
-                    with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
-                        data, source = sock.recvfrom(65536)
-                        if sock is front:
-                            if source not in towards:
-                                out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                                out.bind(("127.0.0.1", 0))
-                                out.setblocking(False)
-                                towards[source], back_of[out] = out, source
-                                sel.register(out, selectors.EVENT_READ)
-                            if self.tap is not None:
-                                self.tap(data)
-                            if not self.cut:
-                                towards[source].sendto(data, ("127.0.0.1", self.to))
-                        elif not self.cut:
-                            front.sendto(data, back_of[sock])
+            for sock in self._readable(sel):
+                with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
+                    data, source = sock.recvfrom(65536)
+                    if sock is front:
+                        if source not in towards:
+                            out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                            out.bind(("127.0.0.1", 0))
+                            out.setblocking(False)
+                            towards[source], back_of[out] = out, source
+                            sel.register(out, selectors.EVENT_READ)
+                        if self.tap is not None:
+                            self.tap(data)
+                        if not self.cut:
+                            towards[source].sendto(data, ("127.0.0.1", self.to))
+                    elif not self.cut:
+                        front.sendto(data, back_of[sock])
         finally:
             for sock in [front, *towards.values()]:
                 sock.close()
@@ -159,46 +164,49 @@ class LinkCutter:
         sel = selectors.DefaultSelector()
         sel.register(server, selectors.EVENT_READ)
         pair: dict[socket.socket, socket.socket] = {}
+        upstreams: set[socket.socket] = set()  # the relay's connections to the autopilot
         self._ready.set()
         try:
-            while not self._stop.is_set():
-                for key, _ in sel.select(0.1):
-                    sock = key.fileobj
-                    assert isinstance(sock, socket.socket)
-                    if sock is server:
-                        client, _ = server.accept()
-                        upstream = socket.create_connection(("127.0.0.1", self.to), timeout=5.0)
-                        for s in (client, upstream):
-                            s.setblocking(False)
-                            sel.register(s, selectors.EVENT_READ)
-                        pair[client], pair[upstream] = upstream, client
-                        continue
-                    if sock not in pair:  # closed with its pair earlier in this batch
-                        continue
-                    try:
-                        data = sock.recv(65536)
-                    except OSError:  # would block, reset: the next select says
-                        continue
-                    if not data:  # one side closed: close both; gcs reconnects
-                        other = pair.pop(sock)
-                        pair.pop(other, None)
-                        for s in (sock, other):
-                            sel.unregister(s)
-                            s.close()
-                        continue
-                    if self.tap is not None and self._from_autopilot(sock):
-                        self.tap(data)
-                    if not self.cut:
-                        with contextlib.suppress(BlockingIOError, ConnectionError):
-                            pair[sock].sendall(data)
+            for sock in self._readable(sel):
+                if sock is server:
+                    client, _ = server.accept()
+                    upstream = socket.create_connection(("127.0.0.1", self.to), timeout=5.0)
+                    for s in (client, upstream):
+                        s.setblocking(False)
+                        sel.register(s, selectors.EVENT_READ)
+                    pair[client], pair[upstream] = upstream, client
+                    upstreams.add(upstream)
+                    continue
+                if sock not in pair:  # closed with its pair earlier in this batch
+                    continue
+                try:
+                    data = sock.recv(65536)
+                except OSError:  # would block, reset: the next select says
+                    continue
+                if not data:  # one side closed: close both; gcs reconnects
+                    other = pair.pop(sock)
+                    pair.pop(other, None)
+                    for s in (sock, other):
+                        upstreams.discard(s)
+                        sel.unregister(s)
+                        s.close()
+                    continue
+                if self.tap is not None and sock in upstreams:
+                    self.tap(data)
+                if not self.cut:
+                    with contextlib.suppress(BlockingIOError, ConnectionError):
+                        pair[sock].sendall(data)
         finally:
             for s in [server, *pair]:
                 s.close()
 
-    def _from_autopilot(self, sock: socket.socket) -> bool:
-        with contextlib.suppress(OSError):
-            return sock.getpeername()[1] == self.to
-        return False
+    def _readable(self, sel: selectors.BaseSelector) -> Iterator[socket.socket]:
+        """The sockets with something to read, as they come, until the relay is stopped."""
+        while not self._stop.is_set():
+            for key, _ in sel.select(0.1):
+                sock = key.fileobj
+                assert isinstance(sock, socket.socket)
+                yield sock
 
 
 class BoatDriver:

@@ -275,8 +275,10 @@ class SitlProcesses:
         source = self.binaries.px4.parent
         for entry in source.iterdir():
             target = bin_dir / entry.name
-            if entry.name == "px4" or entry.name.endswith(".sh"):
-                (target.symlink_to(entry) if entry.name == "px4" else shutil.copy2(entry, target))
+            if entry.name == "px4":
+                target.symlink_to(entry)
+            elif entry.name.endswith(".sh"):  # px4-alias.sh is a real file, sourced
+                shutil.copy2(entry, target)
             elif entry.name.startswith("px4-"):
                 target.symlink_to(source / "px4")
         return bin_dir

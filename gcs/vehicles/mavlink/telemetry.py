@@ -189,9 +189,9 @@ class TelemetryReceiver:
     def _plausible_move(self, m: Any, now: float) -> bool:
         """A position no vehicle could have flown to since the last one (a GPS glitch, a bad
         EKF reset) is rejected; if the vehicle keeps reporting the new place for JUMP_ACCEPT_S
-        it is believed (an EKF that re-anchored is the vehicle's own truth), and said. A disarmed vehicle's
-        moves are believed at once, unsaid: not flying, it is its estimator settling (PX4 SIH's
-        EKF2 resets its height by about 2 m some 7-11 s after boot, on the ground)."""
+        it is believed (an EKF that re-anchored is the vehicle's own truth), and said. A
+        disarmed vehicle's moves are believed at once, unsaid: not flying, it is its estimator
+        settling (PX4 SIH's EKF2 resets its height by about 2 m some 7-11 s after boot)."""
         if not self.position_seen or not self.armed:
             return True
         lat, lon = m.lat * 1e-7, m.lon * 1e-7
@@ -217,8 +217,10 @@ class TelemetryReceiver:
         stood at, disarmed (found in the air, less the height it says). Not its relative_alt:
         PX4 SIH's jumped 1-2 m back and forth several times a second, from take-off on, while
         its AMSL altitude ran smooth (its home altitude re-estimated every 2 s)."""
-        if not self.armed or self._ground_amsl is None:
-            self._ground_amsl = self.alt_amsl - (0.0 if not self.armed else relative_alt)
+        if not self.armed:
+            self._ground_amsl = self.alt_amsl  # standing on it
+        elif self._ground_amsl is None:
+            self._ground_amsl = self.alt_amsl - relative_alt  # found in the air
         return self.alt_amsl - self._ground_amsl
 
     def _restarted(self, now: float, why: str) -> None:
